@@ -1,0 +1,57 @@
+"""``threedarm``: the headless command line (contract: session-format.md).
+
+Each subcommand lives in its own module ``threedarm_gui.cli.cmd_<name>`` with
+``register(subparsers)``, which adds a parser whose ``func(args) -> int`` runs it.
+Errors a user can act on are raised as ``UserError`` and printed as one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from threedarm_gui import __version__
+
+#: Subcommand modules, in the order ``--help`` lists them.
+COMMANDS: tuple[str, ...] = ()
+
+
+class UserError(Exception):
+    """A failure with a one-line reason for the user (bad file, failed calibration…)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="threedarm",
+        description="3DArm: inertial upper-limb tracking from two IMUs (headless tools).",
+    )
+    parser.add_argument("--version", action="version", version=f"threedarm {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"threedarm_gui.cli.cmd_{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except UserError as exc:
+        print(f"threedarm {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except (OSError, ValueError) as exc:
+        # Anything else the input can cause still gets one line, never a traceback.
+        print(f"threedarm {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
