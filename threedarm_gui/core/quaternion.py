@@ -176,8 +176,9 @@ def from_axis_angle(axis: ArrayLike, angle_rad: ArrayLike) -> Array:
 
 def angle_between(p: ArrayLike, q: ArrayLike) -> Array:
     """Rotation angle (rad, 0..π) of ``p* ⊗ q``; ``q`` and ``−q`` are the same rotation."""
-    d = np.abs(np.sum(normalize(p) * normalize(q), axis=-1))
-    out: Array = 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+    rel = multiply(conjugate(normalize(p)), normalize(q))
+    # atan2 keeps full precision for tiny angles, where arccos of the dot product does not.
+    out: Array = 2.0 * np.arctan2(np.linalg.norm(rel[..., 1:], axis=-1), np.abs(rel[..., 0]))
     return out
 
 
