@@ -1,0 +1,129 @@
+"""The sensor-to-body calibration: everything the tracker needs to map sensors to the arm.
+
+Produced by the still-pose alignment (``method="aligned"``, thesis 3.4) or by the swing
+calibration (``method="swing"``, thesis chapter 4), stored in the session sidecar and in
+``OUT.json`` of ``threedarm process`` (contract keys ``upper_length_m``, ``lower_length_m``,
+``upper_sensor_to_segment``, ``lower_sensor_to_segment``), and reapplied to later recordings.
+
+Frames: ``q_enu_gb`` is the GB frame relative to (magnetic) ENU; ``*_sensor_to_segment``
+take sensor-frame vectors to segment-frame vectors (so the segment orientation in GB is
+``q_GB_seg = q_enu_gb* ⊗ q_ENU_sensor ⊗ sensor_to_segment*``). Sensor offsets are the
+sensor's position in its segment frame relative to the segment's proximal joint (shoulder
+for the upper arm, elbow for the forearm), in metres; by default each sensor sits at the
+distal end, ``(0, 0, −length)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from threedarm_gui.core import quaternion as qt
+
+Array = NDArray[np.float64]
+
+SIDES = ("right", "left")
+PLAUSIBLE_LENGTH_M = (0.10, 0.60)
+
+
+def _vec(values: Any, n: int, name: str) -> Array:
+    a = np.asarray(values, dtype=np.float64).reshape(-1)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"calibration field {name} needs {n} finite numbers, got {values!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class BodyCalibration:
+    """Sensor-to-segment rotations, GB frame, lengths and gyro biases (see module doc)."""
+
+    q_enu_gb: Array
+    upper_sensor_to_segment: Array
+    lower_sensor_to_segment: Array
+    upper_length_m: float
+    lower_length_m: float
+    side: str = "right"
+    gyro_bias_upper_rad_s: Array = field(default_factory=lambda: np.zeros(3))
+    gyro_bias_lower_rad_s: Array = field(default_factory=lambda: np.zeros(3))
+    method: str = "aligned"
+    upper_sensor_offset_m: Array | None = None
+    lower_sensor_offset_m: Array | None = None
+    #: Magnitude (µT) and dip (rad, positive downwards) of the field seen in the still pose.
+    mag_norm_uT: float = float("nan")
+    mag_dip_rad: float = float("nan")
+
+    def __post_init__(self) -> None:
+        if self.side not in SIDES:
+            raise ValueError(f"side must be one of {SIDES}, got {self.side!r}")
+        for name in ("upper_length_m", "lower_length_m"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v <= 0.0:
+                raise ValueError(f"{name} must be a positive length in metres, got {v!r}")
+
+    @property
+    def upper_offset(self) -> Array:
+        """Upper sensor position in the upper-arm frame relative to the shoulder, m (3,)."""
+        if self.upper_sensor_offset_m is not None:
+            return np.asarray(self.upper_sensor_offset_m, dtype=np.float64)
+        return np.array([0.0, 0.0, -self.upper_length_m])
+
+    @property
+    def lower_offset(self) -> Array:
+        """Lower sensor position in the forearm frame relative to the elbow, m (3,)."""
+        if self.lower_sensor_offset_m is not None:
+            return np.asarray(self.lower_sensor_offset_m, dtype=np.float64)
+        return np.array([0.0, 0.0, -self.lower_length_m])
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready dict; quaternions as ``[w, x, y, z]``, lists of floats."""
+        d: dict[str, Any] = {
+            "method": self.method,
+            "side": self.side,
+            "upper_length_m": float(self.upper_length_m),
+            "lower_length_m": float(self.lower_length_m),
+            "upper_sensor_to_segment": [float(v) for v in self.upper_sensor_to_segment],
+            "lower_sensor_to_segment": [float(v) for v in self.lower_sensor_to_segment],
+            "q_enu_gb": [float(v) for v in self.q_enu_gb],
+            "gyro_bias_upper_rad_s": [float(v) for v in self.gyro_bias_upper_rad_s],
+            "gyro_bias_lower_rad_s": [float(v) for v in self.gyro_bias_lower_rad_s],
+            "upper_sensor_offset_m": [float(v) for v in self.upper_offset],
+            "lower_sensor_offset_m": [float(v) for v in self.lower_offset],
+        }
+        if math.isfinite(self.mag_norm_uT):
+            d["mag_norm_uT"] = float(self.mag_norm_uT)
+            d["mag_dip_deg"] = math.degrees(self.mag_dip_rad)
+        return d
+
+    @staticmethod
+    def from_json(d: dict[str, Any]) -> BodyCalibration:
+        """Inverse of :meth:`to_json`; ``ValueError`` naming the bad or missing field."""
+        try:
+            up_off = d.get("upper_sensor_offset_m")
+            lo_off = d.get("lower_sensor_offset_m")
+            return BodyCalibration(
+                q_enu_gb=qt.normalize(_vec(d.get("q_enu_gb", qt.IDENTITY), 4, "q_enu_gb")),
+                upper_sensor_to_segment=qt.normalize(
+                    _vec(d["upper_sensor_to_segment"], 4, "upper_sensor_to_segment")
+                ),
+                lower_sensor_to_segment=qt.normalize(
+                    _vec(d["lower_sensor_to_segment"], 4, "lower_sensor_to_segment")
+                ),
+                upper_length_m=float(d["upper_length_m"]),
+                lower_length_m=float(d["lower_length_m"]),
+                side=str(d.get("side", "right")),
+                gyro_bias_upper_rad_s=_vec(d.get("gyro_bias_upper_rad_s", [0, 0, 0]), 3, "bias"),
+                gyro_bias_lower_rad_s=_vec(d.get("gyro_bias_lower_rad_s", [0, 0, 0]), 3, "bias"),
+                method=str(d.get("method", "aligned")),
+                upper_sensor_offset_m=None if up_off is None else _vec(up_off, 3, "offset"),
+                lower_sensor_offset_m=None if lo_off is None else _vec(lo_off, 3, "offset"),
+                mag_norm_uT=float(d.get("mag_norm_uT", float("nan"))),
+                mag_dip_rad=math.radians(float(d.get("mag_dip_deg", float("nan")))),
+            )
+        except KeyError as exc:
+            raise ValueError(f"calibration is missing the field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"calibration is not valid: {exc}") from None
