@@ -1,0 +1,314 @@
+"""Simulated sensors: one simulated person wearing two IMUs, streamed in real time.
+
+One ``SimulatedArm`` owns an arm simulator (``threedarm_gui.sim.ArmSimulator``) and two
+``SimulatedSource`` objects (upper, lower) that share it. While any source is started, an
+asyncio task advances the simulator to the current session time every ``tick_s`` and hands
+each new sample to the sink of its sensor. Session time is ``(clock() − t0) · time_scale`` s:
+tests and benchmarks run faster than real time by raising ``time_scale`` (or drive time by
+hand with ``autorun=False`` and ``pump``), so nothing has to sleep through a 10 s recording.
+
+``act(movement)`` makes the simulated person do something else from now on (the calibration
+wizard asks for "still", "swing" with deliberate mistakes, then "free" movement): a new
+simulator is started whose clock is offset to the current session time. Every movement of
+the simulator begins with the arm hanging down, so the arm returns to the calibration pose
+when a new scenario starts.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+from threedarm_gui.core.samples import LOWER, UPPER, ImuSample
+from threedarm_gui.devices.base import (
+    DeviceInfo,
+    DeviceState,
+    DeviceStatus,
+    Discovery,
+    SampleSink,
+    SampleSource,
+)
+
+log = logging.getLogger(__name__)
+
+#: Movements the simulated person can act out (names of ``threedarm_gui.sim`` movements).
+MOVEMENTS: tuple[str, ...] = (
+    "still",
+    "swing",
+    "protocol",
+    "free",
+    "test1",
+    "test2",
+    "test3",
+    "flexpron",
+)
+
+
+class Simulator(Protocol):
+    """What the source needs of ``threedarm_gui.sim.ArmSimulator``."""
+
+    def advance(self, t_end_s: float) -> list[ImuSample]: ...
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What the simulated person does: a simulator movement and its extra parameters.
+
+    ``params`` go to ``SimConfig`` as keyword arguments (e.g. swing amplitude, plane tilt,
+    elbow bent, still-pose sway: the wizard uses them to act out bad executions).
+    """
+
+    movement: str = "free"
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """The simulated person and sensors: rate in Hz, segment lengths in m, side, seed."""
+
+    rate_hz: float = 100.0
+    upper_length_m: float = 0.30
+    lower_length_m: float = 0.35
+    side: str = "right"
+    seed: int = 0
+    duration_s: float = 24 * 3600.0  # free movement is unbounded; the simulator wants a length
+
+
+SimulatorFactory = Callable[[SimSettings, Scenario], Simulator]
+
+
+def default_simulator_factory(settings: SimSettings, scenario: Scenario) -> Simulator:
+    """Build ``threedarm_gui.sim.ArmSimulator`` for a scenario (imported lazily)."""
+    from threedarm_gui import sim  # lazy: the app starts even if the simulator fails to import
+
+    kwargs: dict[str, Any] = {
+        "movement": scenario.movement,
+        "rate_hz": settings.rate_hz,
+        "upper_length_m": settings.upper_length_m,
+        "lower_length_m": settings.lower_length_m,
+        "side": settings.side,
+        "seed": settings.seed,
+    }
+    if scenario.movement in ("free", "flexpron"):
+        kwargs["duration_s"] = settings.duration_s
+    kwargs.update(scenario.params)
+    cfg = sim.SimConfig(**kwargs)
+    return sim.ArmSimulator(cfg)  # type: ignore[no-any-return]
+
+
+class SimulatedArm:
+    """One simulated person with an upper and a lower sensor, streamed on the session clock.
+
+    ``time_scale``: session seconds per wall-clock second; ``clock``: wall clock in s
+    (``time.monotonic``); ``autorun``: when False no task runs and ``pump(t)`` must be
+    called to advance the session clock (tests).
+    """
+
+    def __init__(
+        self,
+        settings: SimSettings | None = None,
+        scenario: Scenario | None = None,
+        *,
+        time_scale: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+        tick_s: float = 0.01,
+        autorun: bool = True,
+        simulator_factory: SimulatorFactory = default_simulator_factory,
+    ) -> None:
+        if time_scale <= 0:
+            raise ValueError(f"time_scale must be positive, got {time_scale}")
+        self.settings = settings or SimSettings()
+        self.time_scale = time_scale
+        self._clock = clock
+        self._tick_s = tick_s
+        self._autorun = autorun
+        self._factory = simulator_factory
+        self._scenario = scenario or Scenario()
+        self._sim: Simulator | None = None
+        self._offset_s = 0.0  # session time at which the current simulator's t = 0
+        self._t0_wall: float | None = None
+        self._t_session = 0.0  # session time up to which samples were produced
+        self._task: asyncio.Task[None] | None = None
+        self._error: BaseException | None = None
+        self.sources: dict[str, SimulatedSource] = {
+            name: SimulatedSource(self, name) for name in (UPPER, LOWER)
+        }
+
+    # -- scenario -----------------------------------------------------------------------
+    @property
+    def scenario(self) -> Scenario:
+        return self._scenario
+
+    @property
+    def session_time_s(self) -> float:
+        """Session time (s) up to which samples have been delivered."""
+        return self._t_session
+
+    def act(self, movement: str, **params: Any) -> None:
+        """From now on, act out ``movement`` (one of ``MOVEMENTS``) with ``params``."""
+        if movement not in MOVEMENTS:
+            raise ValueError(f"unknown movement {movement!r}; known: {', '.join(MOVEMENTS)}")
+        self._scenario = Scenario(movement, dict(params))
+        if self._sim is not None:
+            # Start the new scenario one sample period after the last delivered sample.
+            self._offset_s = self._t_session + 1.0 / self.settings.rate_hz
+            self._sim = self._factory(self.settings, self._scenario)
+        log.info("simulated person now does %r %s", movement, params)
+
+    # -- streaming ----------------------------------------------------------------------
+    def _ensure_sim(self) -> Simulator:
+        if self._sim is None:
+            self._sim = self._factory(self.settings, self._scenario)
+            self._offset_s = 0.0
+        return self._sim
+
+    def now_s(self) -> float:
+        """Current session time from the wall clock (s)."""
+        if self._t0_wall is None:
+            return self._t_session
+        return (self._clock() - self._t0_wall) * self.time_scale
+
+    def pump(self, t_session_s: float | None = None) -> int:
+        """Produce and deliver every sample up to ``t_session_s`` (default: now); returns
+        how many samples were produced."""
+        target = self.now_s() if t_session_s is None else t_session_s
+        if target <= self._t_session:
+            return 0
+        sim = self._ensure_sim()
+        samples = sim.advance(target - self._offset_s)
+        self._t_session = target
+        for s in samples:
+            if self._offset_s:
+                s = replace(s, t=s.t + self._offset_s)
+            src = self.sources.get(s.sensor)
+            if src is not None:
+                src._deliver(s)
+        return len(samples)
+
+    def _source_started(self) -> None:
+        self._ensure_sim()
+        if self._t0_wall is None:
+            self._t0_wall = self._clock() - self._t_session / self.time_scale
+        if self._autorun and self._task is None:
+            self._task = asyncio.get_running_loop().create_task(self._run())
+
+    async def _source_stopped(self) -> None:
+        if any(s.streaming for s in self.sources.values()):
+            return
+        task, self._task = self._task, None
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        self._t0_wall = None  # the session clock pauses while nothing streams
+
+    async def _run(self) -> None:
+        try:
+            while True:
+                self.pump()
+                await asyncio.sleep(self._tick_s)
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:  # shown in the sensors panel, never lost in the task
+            log.exception("simulator failed")
+            self._error = exc
+            for src in self.sources.values():
+                src._fail(f"simulator failed: {exc}")
+
+
+class SimulatedSource(SampleSource):
+    """One simulated sensor (``upper`` or ``lower``) of a ``SimulatedArm``."""
+
+    def __init__(self, arm: SimulatedArm, sensor: str) -> None:
+        self.arm = arm
+        self.sensor = sensor
+        self.info = DeviceInfo(id=f"sim:{sensor}", name=f"Simulated {sensor} sensor", driver="sim")
+        self._status = DeviceStatus(battery_pct=100, rssi=-45)
+        self._sink: SampleSink | None = None
+        self._times: deque[float] = deque(maxlen=400)
+        self._last_t: float | None = None
+
+    @property
+    def streaming(self) -> bool:
+        return self._sink is not None
+
+    async def connect(self) -> None:
+        self._status.state = DeviceState.CONNECTING
+        await asyncio.sleep(0)
+        self._status.state = DeviceState.CONNECTED
+        self._status.message = ""
+
+    async def start(self, sink: SampleSink) -> None:
+        if self._status.state not in (DeviceState.CONNECTED, DeviceState.STREAMING):
+            raise ConnectionError(f"{self.info.name} is not connected")
+        self._sink = sink
+        self._status.state = DeviceState.STREAMING
+        self.arm._source_started()
+
+    async def stop(self) -> None:
+        if self._sink is None:
+            return
+        self._sink = None
+        if self._status.state == DeviceState.STREAMING:
+            self._status.state = DeviceState.CONNECTED
+        await self.arm._source_stopped()
+
+    async def disconnect(self) -> None:
+        await self.stop()
+        self._status.state = DeviceState.DISCONNECTED
+
+    def status(self) -> DeviceStatus:
+        st = self._status
+        if len(self._times) >= 2 and self._times[-1] > self._times[0]:
+            st.rate_hz = (len(self._times) - 1) / (self._times[-1] - self._times[0])
+        return replace(st, gaps=list(st.gaps))
+
+    def _deliver(self, sample: ImuSample) -> None:
+        if self._sink is None:
+            return  # not started: samples of this sensor go nowhere
+        st = self._status
+        if self._last_t is not None:
+            # Samples the simulator dropped (packet loss) show up as gaps in the timing.
+            period = 1.0 / self.arm.settings.rate_hz
+            missing = round((sample.t - self._last_t) / period) - 1
+            if missing > 0:
+                st.lost += missing
+        self._last_t = sample.t
+        st.received += 1
+        self._times.append(sample.t)
+        self._sink(sample)
+
+    def _fail(self, message: str) -> None:
+        self._sink = None
+        self._status.state = DeviceState.FAILED
+        self._status.message = message
+
+
+class SimulatedDiscovery(Discovery):
+    """Finds the two simulated sensors of one shared ``SimulatedArm``."""
+
+    def __init__(self, arm: SimulatedArm | None = None) -> None:
+        self._arm = arm
+
+    @property
+    def arm(self) -> SimulatedArm:
+        if self._arm is None:
+            self._arm = SimulatedArm()
+        return self._arm
+
+    async def discover(self, timeout_s: float = 5.0) -> list[DeviceInfo]:
+        return [src.info for src in self.arm.sources.values()]
+
+    def open(self, info: DeviceInfo, sensor: str) -> SampleSource:
+        for src in self.arm.sources.values():
+            if src.info.id == info.id:
+                if src.sensor != sensor:
+                    raise ValueError(f"{info.name} is simulated as the {src.sensor} sensor")
+                return src
+        raise ValueError(f"no simulated device {info.id!r}")

@@ -1,0 +1,153 @@
+"""The live 3D stick arm (pyqtgraph GLViewWidget) in the GB frame.
+
+Shown: shoulder, elbow and wrist as points, the two segments as thick lines, fading trails
+of the elbow and wrist, the GB axes (x red = posterior, y green = subject's right, z blue =
+up), a floor grid and a torso outline for orientation. Presets follow the thesis's views:
+front (yz plane, seen from in front of the subject, i.e. looking along +x), side (xz plane,
+seen from the arm's side) and top (xy plane, from above); the mouse orbits freely.
+Needs ``Qt.AA_ShareOpenGLContexts`` set before the ``QApplication`` (see ``app.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph.opengl as gl
+from numpy.typing import NDArray
+from PySide6.QtGui import QVector3D
+
+Array = NDArray[np.float64]
+
+#: Colours (RGBA 0–1). The arm colour is what the screenshot test looks for.
+ARM_RGBA = (1.0, 0.55, 0.0, 1.0)
+JOINT_RGBA = (1.0, 0.9, 0.2, 1.0)
+ELBOW_TRAIL_RGB = (0.3, 0.8, 1.0)
+WRIST_TRAIL_RGB = (1.0, 0.35, 0.7)
+BACKGROUND = (28, 30, 38)
+
+#: Camera presets: name → (elevation deg, azimuth deg). pyqtgraph puts the camera at
+#: azimuth measured from +x towards +y; the subject faces −x (x points chest → back).
+PRESETS: dict[str, tuple[float, float]] = {
+    "front": (0.0, 180.0),  # camera at −x looking along +x: the yz plane
+    "side": (0.0, 90.0),  # camera on +y (the right arm's side): the xz plane
+    "top": (90.0, 180.0),  # camera above looking down: the xy plane
+    "orbit": (20.0, 225.0),  # a three-quarter view to start orbiting from
+}
+
+SHOULDER_WIDTH_M = 0.38
+TORSO_HEIGHT_M = 0.55
+FLOOR_Z_M = -1.35
+
+
+def torso_outline(side: str) -> Array:
+    """Line segments (2k, 3) in GB of the torso and head seen from the arm's shoulder.
+
+    The tracked shoulder is the GB origin; the torso extends to the other side (−y for a
+    right arm, +y for a left arm).
+    """
+    s = -1.0 if side == "right" else 1.0
+    w, h = SHOULDER_WIDTH_M, TORSO_HEIGHT_M
+    hip_in = 0.07
+    p = {
+        "sh": (0.0, 0.0, 0.0),
+        "so": (0.0, s * w, 0.0),
+        "hi": (0.0, s * hip_in, -h),
+        "ho": (0.0, s * (w - hip_in), -h),
+        "neck": (0.0, s * w / 2, 0.05),
+    }
+    segs = [("sh", "so"), ("sh", "hi"), ("so", "ho"), ("hi", "ho")]
+    pts = [p[a] for seg in segs for a in seg]
+    # The head: a circle in the yz plane above the neck.
+    ang = np.linspace(0.0, 2 * np.pi, 25)
+    cy, cz, r = s * w / 2, 0.17, 0.10
+    circle = np.column_stack([np.zeros_like(ang), cy + r * np.cos(ang), cz + r * np.sin(ang)])
+    for i in range(len(ang) - 1):
+        pts += [tuple(circle[i]), tuple(circle[i + 1])]
+    pts += [p["neck"], (0.0, cy, cz - r)]
+    return np.asarray(pts, dtype=np.float64)
+
+
+def fading_colours(n: int, rgb: tuple[float, float, float]) -> Array:
+    """(n, 4) RGBA with alpha rising from 0 (oldest) to 1 (newest)."""
+    out = np.empty((n, 4))
+    out[:, :3] = rgb
+    out[:, 3] = np.linspace(0.0, 1.0, n) ** 1.5 if n else []
+    return out
+
+
+class ArmView(gl.GLViewWidget):  # type: ignore[misc]
+    """GL stick arm; call ``set_pose`` and ``set_trails`` from the UI's repaint timer."""
+
+    def __init__(self, side: str = "right", parent: object = None) -> None:
+        super().__init__(parent)
+        self.setBackgroundColor(BACKGROUND)
+        self.setMinimumSize(320, 240)
+        self._side = side
+        grid = gl.GLGridItem()
+        grid.setSize(2.0, 2.0)
+        grid.setSpacing(0.1, 0.1)
+        grid.translate(0.0, -0.2 if side == "right" else 0.2, FLOOR_Z_M)
+        grid.setColor((120, 120, 130, 110))
+        self.addItem(grid)
+        axes = np.array([[0, 0, 0], [0.25, 0, 0], [0, 0, 0], [0, 0.25, 0], [0, 0, 0], [0, 0, 0.25]])
+        axes_col = np.array(
+            [[1, 0.2, 0.2, 1]] * 2 + [[0.2, 1, 0.2, 1]] * 2 + [[0.3, 0.5, 1, 1]] * 2, dtype=float
+        )
+        self.axes = gl.GLLinePlotItem(pos=axes, color=axes_col, width=2.0, mode="lines")
+        self.addItem(self.axes)
+        self.torso = gl.GLLinePlotItem(
+            pos=torso_outline(side),
+            color=(0.75, 0.75, 0.8, 0.8),
+            width=2.0,
+            mode="lines",
+            antialias=True,
+        )
+        self.addItem(self.torso)
+        self.elbow_trail = gl.GLLinePlotItem(
+            pos=np.zeros((2, 3)), color=(0, 0, 0, 0), width=2.0, mode="line_strip", antialias=True
+        )
+        self.wrist_trail = gl.GLLinePlotItem(
+            pos=np.zeros((2, 3)), color=(0, 0, 0, 0), width=2.0, mode="line_strip", antialias=True
+        )
+        self.addItem(self.elbow_trail)
+        self.addItem(self.wrist_trail)
+        self.segments = gl.GLLinePlotItem(
+            pos=np.zeros((3, 3)), color=ARM_RGBA, width=8.0, mode="line_strip", antialias=True
+        )
+        self.addItem(self.segments)
+        self.joints = gl.GLScatterPlotItem(
+            pos=np.zeros((3, 3)), color=JOINT_RGBA, size=16.0, pxMode=True
+        )
+        self.addItem(self.joints)
+        self.set_pose(np.array([0.0, 0.0, -0.30]), np.array([0.0, 0.0, -0.65]))
+        self.set_preset("front")
+
+    @property
+    def side(self) -> str:
+        return self._side
+
+    def set_pose(self, elbow_m: Array, wrist_m: Array) -> None:
+        """Elbow and wrist positions (3,) in m in GB; the shoulder is the origin."""
+        pts = np.vstack([np.zeros(3), elbow_m, wrist_m])
+        self.segments.setData(pos=pts)
+        self.joints.setData(pos=pts)
+
+    def set_trails(self, elbow_m: Array, wrist_m: Array) -> None:
+        """Recent elbow and wrist positions (n, 3) m in GB, oldest first."""
+        for item, pts, rgb in (
+            (self.elbow_trail, elbow_m, ELBOW_TRAIL_RGB),
+            (self.wrist_trail, wrist_m, WRIST_TRAIL_RGB),
+        ):
+            if len(pts) >= 2:
+                item.setData(pos=pts, color=fading_colours(len(pts), rgb))
+                item.setVisible(True)
+            else:
+                item.setVisible(False)
+
+    def set_preset(self, name: str) -> None:
+        """Camera preset ``front`` / ``side`` / ``top`` / ``orbit``."""
+        elevation, azimuth = PRESETS[name]
+        if name == "side" and self._side == "left":
+            azimuth = -90.0
+        self.opts["center"] = QVector3D(0.0, -0.1 if self._side == "right" else 0.1, -0.35)
+        self.setCameraPosition(distance=2.2, elevation=elevation, azimuth=azimuth)
+        self.update()
