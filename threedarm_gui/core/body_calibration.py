@@ -52,9 +52,12 @@ class BodyCalibration:
     method: str = "aligned"
     upper_sensor_offset_m: Array | None = None
     lower_sensor_offset_m: Array | None = None
-    #: Magnitude (µT) and dip (rad, positive downwards) of the field seen in the still pose.
-    mag_norm_uT: float = float("nan")
-    mag_dip_rad: float = float("nan")
+    #: Field magnitude (µT) and dip (rad, positive downwards) each sensor saw when still;
+    #: NaN when unknown (the magnetometer is then never gated).
+    mag_norm_upper_uT: float = float("nan")
+    mag_norm_lower_uT: float = float("nan")
+    mag_dip_upper_rad: float = float("nan")
+    mag_dip_lower_rad: float = float("nan")
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
@@ -93,9 +96,11 @@ class BodyCalibration:
             "upper_sensor_offset_m": [float(v) for v in self.upper_offset],
             "lower_sensor_offset_m": [float(v) for v in self.lower_offset],
         }
-        if math.isfinite(self.mag_norm_uT):
-            d["mag_norm_uT"] = float(self.mag_norm_uT)
-            d["mag_dip_deg"] = math.degrees(self.mag_dip_rad)
+        for sensor in ("upper", "lower"):
+            norm = float(getattr(self, f"mag_norm_{sensor}_uT"))
+            if math.isfinite(norm):
+                d[f"mag_norm_{sensor}_uT"] = norm
+                d[f"mag_dip_{sensor}_deg"] = math.degrees(getattr(self, f"mag_dip_{sensor}_rad"))
         return d
 
     @staticmethod
@@ -120,8 +125,10 @@ class BodyCalibration:
                 method=str(d.get("method", "aligned")),
                 upper_sensor_offset_m=None if up_off is None else _vec(up_off, 3, "offset"),
                 lower_sensor_offset_m=None if lo_off is None else _vec(lo_off, 3, "offset"),
-                mag_norm_uT=float(d.get("mag_norm_uT", float("nan"))),
-                mag_dip_rad=math.radians(float(d.get("mag_dip_deg", float("nan")))),
+                mag_norm_upper_uT=float(d.get("mag_norm_upper_uT", math.nan)),
+                mag_norm_lower_uT=float(d.get("mag_norm_lower_uT", math.nan)),
+                mag_dip_upper_rad=math.radians(float(d.get("mag_dip_upper_deg", math.nan))),
+                mag_dip_lower_rad=math.radians(float(d.get("mag_dip_lower_deg", math.nan))),
             )
         except KeyError as exc:
             raise ValueError(f"calibration is missing the field {exc.args[0]!r}") from None

@@ -1,0 +1,108 @@
+"""Still-pose alignment (thesis 3.4), corrected: the GB frame and gyro biases from the
+first seconds of a recording with the arm hanging still and the sensors aligned with GB.
+
+The mean orientation uses Markley's eigenvector average (the thesis's plain mean of
+quaternions fails when signs flip). The still pose is checked: a recording that does not
+start still is refused with a reason, never silently used.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.triad import triad_quaternion
+
+Array = NDArray[np.float64]
+
+#: Limits for "still": gyro RMS about its mean (rad/s) and accelerometer norm spread (m/s²).
+STILL_GYRO_STD_RAD_S = 0.05
+STILL_ACC_STD_M_S2 = 0.3
+MIN_STILL_S = 2.0
+
+
+class StillPoseError(ValueError):
+    """The recording does not start with a usable still pose (reason in the message)."""
+
+
+@dataclass(frozen=True)
+class StillPoseStats:
+    """Per-sensor statistics of the still pose (all in sensor axes)."""
+
+    q_enu_sensor: Array  # (4,) Markley mean of TRIAD
+    gyro_bias_rad_s: Array  # (3,)
+    gyro_std_rad_s: float
+    acc_norm_std_m_s2: float
+    mag_norm_uT: float
+    mag_dip_rad: float
+    n: int
+
+
+def still_stats(stream: SensorStream, t0: float, t1: float, name: str) -> StillPoseStats:
+    """Statistics of ``stream`` over ``[t0, t1)`` s; ``StillPoseError`` if not still."""
+    sel = (stream.t >= t0) & (stream.t < t1)
+    n = int(np.count_nonzero(sel))
+    span = float(stream.t[sel][-1] - stream.t[sel][0]) if n > 1 else 0.0
+    if span < MIN_STILL_S:
+        raise StillPoseError(
+            f"no still pose: the {name} sensor has only {span:.1f} s of data in the first "
+            f"{t1 - t0:.0f} s (at least {MIN_STILL_S:.0f} s needed)"
+        )
+    acc, gyr, mag = stream.acc[sel], stream.gyr[sel], stream.mag[sel]
+    g_std = float(np.sqrt(np.mean(np.sum((gyr - gyr.mean(axis=0)) ** 2, axis=1))))
+    a_std = float(np.std(np.linalg.norm(acc, axis=1)))
+    if g_std > STILL_GYRO_STD_RAD_S or a_std > STILL_ACC_STD_M_S2:
+        raise StillPoseError(
+            f"no still pose: the {name} sensor moved during the first {t1 - t0:.0f} s "
+            f"(gyro spread {math.degrees(g_std):.1f} °/s, limit "
+            f"{math.degrees(STILL_GYRO_STD_RAD_S):.1f} °/s); start with the arm hanging still"
+        )
+    q = qt.average(triad_quaternion(acc, mag))
+    m_mean = mag.mean(axis=0)
+    up = acc.mean(axis=0) / np.linalg.norm(acc.mean(axis=0))
+    mnorm = float(np.mean(np.linalg.norm(mag, axis=1)))
+    dip = float(math.asin(float(np.clip(-(m_mean @ up) / np.linalg.norm(m_mean), -1.0, 1.0))))
+    return StillPoseStats(q, gyr.mean(axis=0), g_std, a_std, mnorm, dip, n)
+
+
+def align_from_still_pose(
+    streams: dict[str, SensorStream],
+    *,
+    upper_length_m: float,
+    lower_length_m: float,
+    side: str = "right",
+    still_s: float = 10.0,
+) -> BodyCalibration:
+    """Aligned mounting (thesis ch. 3): GB is the upper sensor's frame in the still pose;
+    each sensor's still-pose orientation becomes its sensor-to-segment rotation."""
+    for name in (UPPER, LOWER):
+        if name not in streams or len(streams[name]) == 0:
+            raise StillPoseError(f"the session has no samples of the {name} sensor")
+    t0 = min(float(streams[UPPER].t[0]), float(streams[LOWER].t[0]))
+    su = still_stats(streams[UPPER], t0, t0 + still_s, UPPER)
+    sl = still_stats(streams[LOWER], t0, t0 + still_s, LOWER)
+    q_enu_gb = su.q_enu_sensor
+    # At the still pose q_GB_seg = I, so sensor_to_segment = q_enu_gb* ⊗ q_ENU_sensor.
+    s2s_u = qt.normalize(qt.multiply(qt.conjugate(q_enu_gb), su.q_enu_sensor))
+    s2s_l = qt.normalize(qt.multiply(qt.conjugate(q_enu_gb), sl.q_enu_sensor))
+    return BodyCalibration(
+        q_enu_gb=q_enu_gb,
+        upper_sensor_to_segment=s2s_u,
+        lower_sensor_to_segment=s2s_l,
+        upper_length_m=upper_length_m,
+        lower_length_m=lower_length_m,
+        side=side,
+        gyro_bias_upper_rad_s=su.gyro_bias_rad_s,
+        gyro_bias_lower_rad_s=sl.gyro_bias_rad_s,
+        method="aligned",
+        mag_norm_upper_uT=su.mag_norm_uT,
+        mag_norm_lower_uT=sl.mag_norm_uT,
+        mag_dip_upper_rad=su.mag_dip_rad,
+        mag_dip_lower_rad=sl.mag_dip_rad,
+    )
