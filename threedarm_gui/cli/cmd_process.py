@@ -1,0 +1,129 @@
+"""``threedarm process``: a session in, elbow and wrist positions out (contract)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from threedarm_gui import __version__
+from threedarm_gui.cli.main import UserError
+from threedarm_gui.core.pipeline import FILTERS, ProcessResult, TrackerConfig, process_session
+from threedarm_gui.core.still_pose import StillPoseError
+
+OUT_HEADER = (
+    "t,elbow_x,elbow_y,elbow_z,wrist_x,wrist_y,wrist_z,"
+    "qu_w,qu_x,qu_y,qu_z,ql_w,ql_x,ql_y,ql_z,elbow_flexion_deg,shoulder_elevation_deg"
+).split(",")
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "process",
+        help="track a session: elbow and wrist positions in the GB frame",
+        description=(
+            "Track a two-sensor session and write elbow and wrist positions (m, GB frame, "
+            "shoulder at the origin) to OUT.csv and the calibration used to OUT.json."
+        ),
+    )
+    p.add_argument(
+        "session", type=Path, help="session file NAME.csv (NAME.json beside it optional)"
+    )
+    p.add_argument("-o", "--output", type=Path, required=True, help="output OUT.csv")
+    p.add_argument(
+        "--calibration",
+        choices=("aligned", "swing"),
+        default="aligned",
+        help="aligned: sensors aligned with GB, first 10 s still (thesis ch. 3); "
+        "swing: any mounting, still pose + one sideways swing (ch. 4)",
+    )
+    p.add_argument("--upper-length", type=float, metavar="M", help="upper-arm length in m")
+    p.add_argument("--lower-length", type=float, metavar="M", help="forearm length in m")
+    p.add_argument(
+        "--side", choices=("right", "left"), help="which arm (default: sidecar or right)"
+    )
+    p.add_argument("--filter", choices=FILTERS, default="ekf", help="orientation filter")
+    p.add_argument("--still", type=float, default=10.0, metavar="S", help="still pose length, s")
+    p.set_defaults(func=run)
+
+
+def _length(arg: float | None, meta: dict[str, Any], key: str, required: bool) -> float | None:
+    v = arg if arg is not None else meta.get(key)
+    if v is None:
+        if required:
+            raise UserError(
+                f"no {key.replace('_', ' ')}: give --{key.split('_')[0]}-length M or put "
+                f"{key} in the session's JSON sidecar"
+            )
+        return None
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise UserError(f"{key} = {v!r} is not a number") from None
+    if not (math.isfinite(f) and 0.1 <= f <= 0.6):
+        raise UserError(f"{key} = {f!r} m is not a plausible segment length (0.1–0.6 m)")
+    return f
+
+
+def run(args: argparse.Namespace) -> int:
+    from threedarm_gui.storage import read_session
+
+    session = read_session(args.session)
+    meta = session.meta
+    side = args.side or str(meta.get("side", "right"))
+    need = args.calibration == "aligned"
+    lu = _length(args.upper_length, meta, "upper_length_m", need)
+    ll = _length(args.lower_length, meta, "lower_length_m", need)
+    calib = None
+    if args.calibration == "swing":
+        from threedarm_gui.core.swing_calibration import CalibrationError, calibrate_swing
+
+        try:
+            res = calibrate_swing(session.streams, upper_length_m=lu, lower_length_m=ll, side=side)
+        except CalibrationError as exc:
+            raise UserError(f"swing calibration failed: {exc}") from None
+        if res.calibration is None:
+            raise UserError(f"swing calibration failed: {res.report.first_failure()}")
+        calib = res.calibration
+        lu, ll = calib.upper_length_m, calib.lower_length_m
+    assert lu is not None and ll is not None
+    try:
+        cfg = TrackerConfig(
+            upper_length_m=lu,
+            lower_length_m=ll,
+            side=side,
+            filter=args.filter,
+            calibration=calib,
+            still_s=args.still,
+        )
+        result = process_session(session.streams, cfg)
+    except StillPoseError as exc:
+        raise UserError(str(exc)) from None
+    write_result(args.output, result, source=args.session, filter_name=args.filter)
+    for w in session.warnings:
+        print(f"threedarm process: warning: {w}")
+    return 0
+
+
+def write_result(path: Path, result: ProcessResult, *, source: Path, filter_name: str) -> None:
+    """OUT.csv (contract columns first) and OUT.json (the calibration used)."""
+    from threedarm_gui.storage import write_table
+    from threedarm_gui.storage.atomic import atomic_write_text
+
+    r = result
+    cols = [r.t, *r.elbow.T, *r.wrist.T, *r.q_upper.T, *r.q_lower.T]
+    cols += [r.elbow_flexion_deg, r.shoulder_elevation_deg]
+    fmts = ["%.6f"] + ["%.6f"] * 6 + ["%.7f"] * 8 + ["%.3f"] * 2
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_table(path, OUT_HEADER, cols, fmts)
+    meta: dict[str, Any] = {
+        "format": "threedarm-process/1",
+        "source": str(source.name),
+        "app_version": __version__,
+        "filter": filter_name,
+        "samples": len(r),
+        **r.calibration.to_json(),
+    }
+    atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=2) + "\n")
