@@ -69,7 +69,8 @@ C_HI_MIN_ANGLE = 46  # rad, least rotation over the lag for an equation to count
 C_HI_RES_TH = 47  # µT, residual scale of the robust (Cauchy) weight
 C_HI_MAX = 48  # µT, largest accepted offset norm
 C_HI_BUF = 49  # ring buffer length (samples) ≥ lag + 1
-N_COEFFS = 50
+C_HI_MIN = 50  # µT, smaller offsets are left alone (calibrated sensor)
+N_COEFFS = 51
 
 # --- state vector layout ---
 S_GYR_QUAT = 0  # 4
@@ -104,8 +105,9 @@ S_HI_OFFSET = 90  # 3, µT, applied hard-iron offset
 S_HI_INFO = 93  # 9, information matrix of the offset estimate
 S_HI_VEC = 102  # 3, information vector
 S_HI_COUNT = 105  # samples written to the ring buffer
-S_HI_BUF = 106  # ring buffer: per sample 3 mag + 4 gyrQuat (7·C_HI_BUF values)
-N_STATE_FIXED = 106
+S_HI_EST = 106  # 3, µT, running least-squares solution (applied once well determined)
+S_HI_BUF = 109  # ring buffer: per sample 3 mag + 4 gyrQuat (7·C_HI_BUF values)
+N_STATE_FIXED = 109
 
 EPS = 2.220446049250313e-16
 
@@ -448,19 +450,41 @@ def _update_hard_iron(c: Array, s: Array, mag: Array) -> None:
     angle = 2.0 * math.acos(min(1.0, abs(dq[0])))
     if angle < c[C_HI_MIN_ANGLE]:
         return
-    b = s[S_HI_OFFSET : S_HI_OFFSET + 3]
-    res = np.zeros(3)
-    for i in range(3):
-        res[i] = y[i] - (a[3 * i] * b[0] + a[3 * i + 1] * b[1] + a[3 * i + 2] * b[2])
-    r2 = np.sum(res * res) / (c[C_HI_RES_TH] ** 2)
-    wgt = 1.0 / (1.0 + r2)
+    det, weakest = _info_strength(info)
+    # Robust weight against the running solution once it means something; before, all count.
+    wgt = 1.0
+    if weakest >= 0.1 * c[C_HI_MIN_INFO]:
+        b = s[S_HI_EST : S_HI_EST + 3]
+        res = np.zeros(3)
+        for i in range(3):
+            res[i] = y[i] - (a[3 * i] * b[0] + a[3 * i + 1] * b[1] + a[3 * i + 2] * b[2])
+        wgt = 1.0 / (1.0 + np.sum(res * res) / (c[C_HI_RES_TH] ** 2))
     at = _transpose3(a)
     ata = _mat3(at, a)
     for i in range(9):
         info[i] += wgt * ata[i]
     for i in range(3):
         vec[i] += wgt * (at[3 * i] * y[0] + at[3 * i + 1] * y[1] + at[3 * i + 2] * y[2])
-    # Weakest direction: smallest eigenvalue bound via det / (sum of 2×2 minors).
+    det, weakest = _info_strength(info)
+    if det <= 1e-12:
+        return
+    inv = _inv3(info)
+    est = np.zeros(3)
+    for i in range(3):
+        est[i] = inv[3 * i] * vec[0] + inv[3 * i + 1] * vec[1] + inv[3 * i + 2] * vec[2]
+    s[S_HI_EST : S_HI_EST + 3] = est
+    if weakest >= c[C_HI_MIN_INFO]:
+        norm = math.sqrt(np.sum(est * est))
+        if c[C_HI_MIN] <= norm <= c[C_HI_MAX]:
+            s[S_HI_OFFSET : S_HI_OFFSET + 3] = est
+        elif norm < 0.5 * c[C_HI_MIN]:
+            # Hysteresis: an offset that has gone away is dropped again.
+            s[S_HI_OFFSET : S_HI_OFFSET + 3] = 0.0
+
+
+@_jit
+def _info_strength(info: Array) -> tuple[float, float]:
+    """Determinant and a lower bound of the smallest eigenvalue (det / sum of 2×2 minors)."""
     minors = (
         info[0] * info[4]
         - info[1] * info[3]
@@ -474,14 +498,9 @@ def _update_hard_iron(c: Array, s: Array, mag: Array) -> None:
         - info[1] * (info[3] * info[8] - info[5] * info[6])
         + info[2] * (info[3] * info[7] - info[4] * info[6])
     )
-    if minors <= 0.0 or det / minors < c[C_HI_MIN_INFO]:
-        return
-    inv = _inv3(info)
-    est = np.zeros(3)
-    for i in range(3):
-        est[i] = inv[3 * i] * vec[0] + inv[3 * i + 1] * vec[1] + inv[3 * i + 2] * vec[2]
-    if math.sqrt(np.sum(est * est)) <= c[C_HI_MAX]:
-        s[S_HI_OFFSET : S_HI_OFFSET + 3] = est
+    if minors <= 0.0:
+        return det, 0.0
+    return det, det / minors
 
 
 @_jit

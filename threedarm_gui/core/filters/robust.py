@@ -70,9 +70,11 @@ class RobustParams:
     hard_iron: bool = True
     hard_iron_lag_s: float = 0.5  # time between the two ends of one equation
     hard_iron_memory_s: float = 60.0  # forgetting time constant of the least squares
-    hard_iron_min_info: float = 200.0  # information needed in the weakest direction
+    # information needed in the weakest direction, in seconds of 30° rotations about it
+    hard_iron_min_info_s: float = 5.0
     hard_iron_min_angle_deg: float = 10.0  # least rotation over the lag
     hard_iron_residual_ut: float = 2.0  # residual scale of the robust weight
+    hard_iron_min_ut: float = 4.0  # smaller offsets are left alone (calibrated sensor)
     hard_iron_max_ut: float = 200.0  # larger offsets are refused as implausible
 
 
@@ -147,11 +149,12 @@ def coefficients(p: RobustParams, ts: float) -> Array:
     c[k.C_HI_ENABLED] = float(p.hard_iron)
     c[k.C_HI_LAG] = lag
     c[k.C_HI_FORGET] = math.exp(-ts / p.hard_iron_memory_s)
-    # Information accumulates ~ samples × (1 − cos angle); scale the threshold per second.
-    c[k.C_HI_MIN_INFO] = p.hard_iron_min_info / (ts * 100.0)
+    # One equation with rotation angle θ adds 2(1 − cos θ) across the rotation axis.
+    c[k.C_HI_MIN_INFO] = p.hard_iron_min_info_s / ts * 2.0 * (1.0 - math.cos(30.0 * deg))
     c[k.C_HI_MIN_ANGLE] = p.hard_iron_min_angle_deg * deg
     c[k.C_HI_RES_TH] = p.hard_iron_residual_ut
     c[k.C_HI_MAX] = p.hard_iron_max_ut
+    c[k.C_HI_MIN] = p.hard_iron_min_ut
     c[k.C_HI_BUF] = lag + 1
     return c
 
