@@ -1,0 +1,201 @@
+"""Mapping device clocks to the session clock, and counting lost and duplicate samples.
+
+Each device gets a ``ClockAligner``. Every sample has a position ``x`` (s) on the device's
+own time line:
+
+- device timestamp (Movella DOT: u32 µs, unwrapped);
+- sample counter × period (a Pandlet profile may declare a counter; unwrapped modulo
+  its width, using arrival times to resolve wraps across a link gap);
+- otherwise (Thingy:52, WitMotion) the running sample index × nominal period, with the
+  index advanced across a link gap (and on a persistent delay) by the elapsed time.
+
+The session time is ``t = a + b·x``, refitted online over a sliding window of
+(x, arrival) pairs: ``b`` (drift, s per device s) by least squares, ``a`` as the lower
+envelope ``min(arrival − b·x)`` because a notification can arrive late but never before
+the sample was taken. Both sensors thus share one latency floor, so their times agree to
+within the spread of that floor (a few ms), well under one sample period.
+Output times are strictly increasing per device.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class SessionClock:
+    """Seconds since ``t0`` on ``time.monotonic`` — the clock every sample is mapped to."""
+
+    def __init__(self, t0_monotonic: float | None = None) -> None:
+        self.t0 = time.monotonic() if t0_monotonic is None else t0_monotonic
+
+    def now(self) -> float:
+        return time.monotonic() - self.t0
+
+    def from_monotonic(self, t_monotonic: float) -> float:
+        return t_monotonic - self.t0
+
+
+@dataclass(frozen=True, slots=True)
+class AlignedTime:
+    """``t`` s on the session clock; ``seq`` sample index on the device time line;
+    ``lost_before`` samples missing just before this one."""
+
+    t: float
+    seq: int
+    lost_before: int
+
+
+class ClockAligner:
+    """Online device-to-session clock fit for one device (see module docstring).
+
+    ``period_s``: nominal sample period; ``counter_modulus`` / ``device_time_wrap_s``
+    select the counter / timestamp mode (neither: arrival mode); ``window`` points in the
+    fit; ``max_drift``: bound on |b − 1|.
+    """
+
+    def __init__(
+        self,
+        period_s: float,
+        counter_modulus: int | None = None,
+        device_time_wrap_s: float | None = None,
+        window: int = 2000,
+        refit_every: int = 25,
+        max_drift: float | None = None,
+    ) -> None:
+        self.period_s = period_s
+        self.counter_modulus = counter_modulus
+        self.device_time_wrap_s = device_time_wrap_s
+        self.mode = (
+            "time"
+            if device_time_wrap_s is not None
+            else "counter"
+            if counter_modulus
+            else "arrival"
+        )
+        # Crystal drift is ≤ 1000 ppm; a nominal rate can be a few % off the real one.
+        self.max_drift = (
+            max_drift if max_drift is not None else (0.05 if self.mode == "arrival" else 1e-3)
+        )
+        self.refit_every = refit_every
+        self._pts: deque[tuple[float, float]] = deque(maxlen=window)
+        self._a: float | None = None
+        self._b = 1.0
+        self._since_fit = 0
+        self._last_x: float | None = None
+        self._last_raw: float | None = None
+        self._wraps = 0
+        self._x0: float | None = None
+        self._count = 0  # unwrapped counter or sample index
+        self._last_arrival: float | None = None
+        self._last_t = -np.inf
+        self._new_segment = False
+        self._late: deque[float] = deque(maxlen=20)
+        self.lost = 0
+        self.duplicates = 0
+
+    @property
+    def offset_s(self) -> float:
+        return 0.0 if self._a is None else self._a
+
+    @property
+    def drift(self) -> float:
+        """Fitted b − 1 (session s per device s, minus one)."""
+        return self._b - 1.0
+
+    def new_segment(self) -> None:
+        """The link was down: the next sample follows a gap of unknown length."""
+        self._new_segment = True
+        self._late.clear()
+
+    def predict(self, x: float) -> float:
+        return (0.0 if self._a is None else self._a) + self._b * x
+
+    def push(
+        self, arrival_s: float, device_time_s: float | None = None, counter: int | None = None
+    ) -> AlignedTime | None:
+        """Time one sample that arrived at ``arrival_s`` (session s); None if a duplicate."""
+        x, lost = self._position(arrival_s, device_time_s, counter)
+        if x is None:
+            self.duplicates += 1
+            return None
+        self.lost += lost
+        self._last_x = x
+        self._last_arrival = arrival_s
+        self._new_segment = False
+        self._pts.append((x, arrival_s))
+        if self._a is None or arrival_s - self._b * x < self._a:
+            self._a = arrival_s - self._b * x  # lower envelope moves down at once
+        self._since_fit += 1
+        if self._since_fit >= self.refit_every and len(self._pts) >= 2 * self.refit_every:
+            self._refit()
+        t = max(self.predict(x), self._last_t + 1e-6)
+        self._last_t = t
+        return AlignedTime(t=t, seq=round(x / self.period_s), lost_before=lost)
+
+    def _refit(self) -> None:
+        self._since_fit = 0
+        pts = np.asarray(self._pts, dtype=np.float64)
+        x, y = pts[:, 0], pts[:, 1]
+        if x[-1] - x[0] > 10 * self.period_s:
+            b = float(np.polyfit(x, y, 1)[0])
+            self._b = min(max(b, 1.0 - self.max_drift), 1.0 + self.max_drift)
+        self._a = float(np.min(y - self._b * x))
+
+    def _position(
+        self, arrival_s: float, device_time_s: float | None, counter: int | None
+    ) -> tuple[float | None, int]:
+        p = self.period_s
+        if self.mode == "time":
+            if device_time_s is None:
+                raise ValueError("this device's samples need a device timestamp")
+            wrap = self.device_time_wrap_s or 0.0
+            if self._last_raw is not None and device_time_s - self._last_raw < -wrap / 2:
+                self._wraps += 1
+            self._last_raw = device_time_s
+            if self._x0 is None:
+                self._x0 = device_time_s
+            x = device_time_s + self._wraps * wrap - self._x0
+            if self._last_x is None:
+                return x, 0
+            if x <= self._last_x + 0.5 * p:
+                return None, 0
+            return x, max(0, round((x - self._last_x) / p) - 1)
+        if self.mode == "counter":
+            if counter is None:
+                raise ValueError("this device's samples need a counter")
+            m = self.counter_modulus or 1
+            if self._last_raw is None:
+                self._last_raw = float(counter)
+                self._count = 0
+                return 0.0, 0
+            d = (counter - int(self._last_raw)) % m
+            if self._new_segment and self._last_arrival is not None:
+                # Resolve whole wraps missed while the link was down from the elapsed time.
+                expected = (arrival_s - self._last_arrival) / (p * self._b)
+                d += m * max(0, round((expected - d) / m))
+            elif d == 0 or d > m // 2:
+                return None, 0  # repeated or older than the last one
+            self._last_raw = float(counter)
+            self._count += d
+            return self._count * p, d - 1
+        # Arrival mode: the index advances by one, or by the elapsed time after a gap.
+        if self._last_x is None:
+            self._count = 0
+            return 0.0, 0
+        step = 1
+        if self._new_segment:
+            late = arrival_s - self.predict((self._count + 1) * p)
+            step = max(1, 1 + round(late / (p * self._b)))
+        else:
+            late = arrival_s - self.predict((self._count + 1) * p)
+            self._late.append(late)
+            # A persistent delay of most of a period means samples went missing.
+            if len(self._late) == self._late.maxlen and min(self._late) > 0.75 * p * self._b:
+                step = 1 + round(min(self._late) / (p * self._b))
+                self._late.clear()
+        self._count += step
+        return self._count * p, step - 1
