@@ -20,6 +20,7 @@ Array = NDArray[np.float64]
 #: Colours (RGBA 0–1). The arm colour is what the screenshot test looks for.
 ARM_RGBA = (1.0, 0.55, 0.0, 1.0)
 JOINT_RGBA = (1.0, 0.9, 0.2, 1.0)
+GHOST_RGBA = (0.6, 0.6, 0.65, 0.6)  # the previous filter's arm, when comparing in replay
 ELBOW_TRAIL_RGB = (0.3, 0.8, 1.0)
 WRIST_TRAIL_RGB = (1.0, 0.35, 0.7)
 BACKGROUND = (28, 30, 38)
@@ -114,6 +115,11 @@ class ArmView(gl.GLViewWidget):  # type: ignore[misc]
             pos=np.zeros((3, 3)), color=ARM_RGBA, width=8.0, mode="line_strip", antialias=True
         )
         self.addItem(self.segments)
+        self.ghost = gl.GLLinePlotItem(
+            pos=np.zeros((3, 3)), color=GHOST_RGBA, width=5.0, mode="line_strip", antialias=True
+        )
+        self.ghost.setVisible(False)
+        self.addItem(self.ghost)
         self.joints = gl.GLScatterPlotItem(
             pos=np.zeros((3, 3)), color=JOINT_RGBA, size=16.0, pxMode=True
         )
@@ -130,6 +136,14 @@ class ArmView(gl.GLViewWidget):  # type: ignore[misc]
         pts = np.vstack([np.zeros(3), elbow_m, wrist_m])
         self.segments.setData(pos=pts)
         self.joints.setData(pos=pts)
+
+    def set_ghost(self, elbow_m: Array | None, wrist_m: Array | None) -> None:
+        """A second, grey arm (e.g. another filter's result); None hides it."""
+        if elbow_m is None or wrist_m is None:
+            self.ghost.setVisible(False)
+            return
+        self.ghost.setData(pos=np.vstack([np.zeros(3), elbow_m, wrist_m]))
+        self.ghost.setVisible(True)
 
     def set_trails(self, elbow_m: Array, wrist_m: Array) -> None:
         """Recent elbow and wrist positions (n, 3) m in GB, oldest first."""

@@ -1,0 +1,179 @@
+"""``threedarm-gui`` / ``python -m threedarm_gui``: start the desktop app.
+
+Sets up what every Qt + OpenGL app here needs before the ``QApplication`` exists
+(``AA_ShareOpenGLContexts``: otherwise a second GL view draws nothing), the log file in the
+user's log folder, uncaught exceptions shown to the user, and the qasync event loop.
+
+``--demo`` connects the simulated sensors at start; with ``--record DIR --duration S`` the
+app runs headless: it waits for the aligned still-pose calibration, records S seconds of
+session time into DIR, saves per the session contract, prints the file path and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import logging.handlers
+import os
+import sys
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+
+from threedarm_gui import __version__
+
+log = logging.getLogger("threedarm_gui")
+
+ORG = "3DArm"
+APP = "threedarm-gui"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="threedarm-gui", description="3DArm desktop app.")
+    p.add_argument("--version", action="version", version=f"threedarm-gui {__version__}")
+    p.add_argument("--demo", action="store_true", help="start with simulated sensors")
+    p.add_argument("--movement", default="free", help="what the simulated person does")
+    p.add_argument("--record", type=Path, metavar="DIR", help="record into DIR, then exit")
+    p.add_argument("--duration", type=float, default=10.0, metavar="S",
+                   help="seconds to record with --record (session time)")  # fmt: skip
+    p.add_argument("--subject", default="DEMO", help="subject code for --record")
+    p.add_argument("--time-scale", type=float, default=1.0, help=argparse.SUPPRESS)
+    p.add_argument("--timeout", type=float, default=120.0, help=argparse.SUPPRESS)
+    return p
+
+
+def log_folder() -> Path:
+    from PySide6.QtCore import QStandardPaths
+
+    base = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppLocalDataLocation)
+    return Path(base or Path.home() / ".threedarm") / "logs"
+
+
+def setup_logging() -> Path | None:
+    """Log to ``AppLocalDataLocation/logs/threedarm-gui.log`` (rotating) and stderr."""
+    root = logging.getLogger()
+    root.setLevel(logging.INFO)
+    fmt = logging.Formatter("%(asctime)s %(levelname)s %(threadName)s %(name)s: %(message)s")
+    path: Path | None = None
+    try:
+        folder = log_folder()
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / "threedarm-gui.log"
+        fh = logging.handlers.RotatingFileHandler(path, maxBytes=2_000_000, backupCount=3)
+        fh.setFormatter(fmt)
+        root.addHandler(fh)
+    except OSError as exc:  # a read-only home must not stop the app
+        print(f"threedarm-gui: cannot write the log file: {exc}", file=sys.stderr)
+    sh = logging.StreamHandler()
+    sh.setLevel(logging.WARNING)
+    sh.setFormatter(fmt)
+    root.addHandler(sh)
+    return path
+
+
+def make_application(argv: Sequence[str]) -> object:
+    """The ``QApplication`` (created once), with GL context sharing switched on first."""
+    from PySide6.QtCore import QCoreApplication, Qt
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    if app is None:
+        QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
+        QCoreApplication.setOrganizationName(ORG)
+        QCoreApplication.setApplicationName(APP)
+        QCoreApplication.setApplicationVersion(__version__)
+        app = QApplication(list(argv))
+    return app
+
+
+def _install_excepthook(window: object) -> None:
+    def hook(tp: type[BaseException], exc: BaseException, tb: TracebackType | None) -> None:
+        log.error("uncaught exception:\n%s", "".join(traceback.format_exception(tp, exc, tb)))
+        show = getattr(window, "show_error", None)
+        if show is not None:
+            show(f"Unexpected error: {tp.__name__}: {exc}")
+
+    sys.excepthook = hook
+
+
+async def run_demo_recording(window: object, folder: Path, duration_s: float,
+                             timeout_s: float) -> Path:  # fmt: skip
+    """Connect simulated sensors, wait for the still-pose calibration, record, save."""
+    from threedarm_gui.ui.main_window import MainWindow
+
+    assert isinstance(window, MainWindow)
+    window.set_sessions_folder(folder)
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    await window.connect_simulated(window.demo_movement)
+    while window.live.worker.phase != "tracking":
+        if window.live.worker.failed or loop.time() > deadline:
+            raise RuntimeError(
+                f"no calibration from the still pose (tracker phase {window.live.worker.phase!r})"
+            )
+        await asyncio.sleep(0.02)
+    tracker = window.live.worker.tracker
+    window.calibration = tracker.calibration if tracker is not None else None
+    window.toggle_recording()
+    rec = window.live.recorder
+    if not rec.recording:
+        raise RuntimeError("recording did not start: " + "; ".join(window.errors))
+    while rec.last_t_s < duration_s:
+        if loop.time() > deadline:
+            raise RuntimeError(f"recorded only {rec.last_t_s:.1f} s before the timeout")
+        await asyncio.sleep(0.02)
+    path = rec.path
+    window.toggle_recording()
+    await window.shutdown()
+    assert path is not None
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    headless = args.record is not None
+    if headless and not args.demo:
+        print("threedarm-gui: error: --record needs --demo (simulated sensors)", file=sys.stderr)
+        return 2
+    if headless and not os.environ.get("DISPLAY") and not os.environ.get("QT_QPA_PLATFORM"):
+        os.environ["QT_QPA_PLATFORM"] = "offscreen"  # no screen: still run the whole app
+    app = make_application([sys.argv[0]])
+    log_path = setup_logging()
+    log.info("threedarm-gui %s starting (log %s)", __version__, log_path)
+
+    import qasync
+
+    from threedarm_gui.ui.main_window import MainWindow
+
+    loop = qasync.QEventLoop(app)
+    asyncio.set_event_loop(loop)
+    window = MainWindow(sim_time_scale=args.time_scale)
+    window.demo_movement = args.movement
+    _install_excepthook(window)
+    window.show()
+    code = 0
+    with loop:
+        if headless:
+            try:
+                path = loop.run_until_complete(
+                    run_demo_recording(window, args.record, args.duration, args.timeout)
+                )
+                print(path)
+            except Exception as exc:
+                log.exception("demo recording failed")
+                print(f"threedarm-gui: error: {exc}", file=sys.stderr)
+                code = 1
+            window.close()
+        else:
+            if args.demo:
+                window.run_task(window.connect_simulated(args.movement))
+            done = asyncio.Event()
+            app.lastWindowClosed.connect(done.set)  # type: ignore[attr-defined]
+            loop.run_until_complete(done.wait())
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,620 @@
+"""The main window: sensors panel, live 3D arm, live plots, recording and session list.
+
+Live data flows sources → ``LiveSession`` (recorder + bounded queue) → ``FusionWorker`` →
+ring buffers; this window pulls from the rings on its own repaint timer. Replay shows a
+processed session on a playhead instead. Asynchronous work (scan, connect) runs as tasks on
+the qasync loop; their errors, like the worker's, reach the user (status bar + message box)
+and the log.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections import deque
+from collections.abc import Coroutine
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QByteArray, QSettings, QStandardPaths, Qt, QTimer
+from PySide6.QtGui import QAction, QCloseEvent, QKeySequence
+from PySide6.QtWidgets import QComboBox as _QComboBox
+from PySide6.QtWidgets import (
+    QDockWidget,
+    QDoubleSpinBox,
+    QFileDialog,
+    QFormLayout,
+    QLineEdit,
+    QListWidget,
+    QListWidgetItem,
+    QMainWindow,
+    QMessageBox,
+    QPushButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from threedarm_gui import __version__
+from threedarm_gui.devices import registry
+from threedarm_gui.devices.base import DeviceInfo, DeviceStatus, Discovery
+from threedarm_gui.devices.simulated import SimulatedArm, SimulatedDiscovery
+from threedarm_gui.ui.arm_view import ArmView
+from threedarm_gui.ui.live_session import LiveSession, pipeline_tracker_factory
+from threedarm_gui.ui.plots import PlotsPanel
+from threedarm_gui.ui.recorder import RecordingMeta
+from threedarm_gui.ui.replay import FILTERS, ReplayBar, ReplayData, process_file, wrist_difference_m
+from threedarm_gui.ui.sensors_panel import SensorsPanel
+
+log = logging.getLogger(__name__)
+
+TRAIL_S = 3.0  # length of the fading trails (s)
+SETTINGS_VERSION = 1
+
+
+def _float(settings: QSettings, key: str, default: float) -> float:
+    """A float setting (QSettings may hand back a string from its INI file)."""
+    try:
+        return float(str(settings.value(key, default)))
+    except ValueError:
+        return default
+
+
+def default_sessions_folder() -> Path:
+    docs = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.DocumentsLocation)
+    return Path(docs or Path.home()) / "3DArm sessions"
+
+
+class MainWindow(QMainWindow):
+    """The app's window. ``sim_time_scale`` speeds up simulated sensors (tests, benchmarks)."""
+
+    def __init__(self, *, repaint_hz: float = 30.0, sim_time_scale: float = 1.0) -> None:
+        super().__init__()
+        self.setWindowTitle("3DArm")
+        self.resize(1280, 800)
+        self.settings = QSettings()
+        self.sim_time_scale = sim_time_scale
+        self.sim_arm: SimulatedArm | None = None
+        self.demo_movement = "free"  # what the one-click demo's simulated person does
+        self.errors: list[str] = []
+        self.latencies_s: deque[float] = deque(maxlen=100_000)
+        self.frames = 0
+        self._tasks: set[asyncio.Task[Any]] = set()
+        self._discovery: Discovery | None = None
+        self._painted_total = -1
+        self._boxes: list[QMessageBox] = []
+
+        self.live = LiveSession(self._make_tracker_factory())
+        self.live.error.connect(self.show_error)
+        self.live.worker.phase_changed.connect(self._on_phase)
+        self.live.worker.calibrated.connect(self._on_calibrated)
+        self.calibration: Any = None
+
+        # Replay state
+        self.replay: ReplayData | None = None
+        self.replay_previous: ReplayData | None = None
+        self.replay_t = 0.0
+        self.replay_playing = False
+        self.replay_speed = 1.0
+        self._last_tick = time.perf_counter()
+
+        self._build_widgets()
+        self._build_actions()
+        self._default_state = self.saveState()
+        self._restore_settings()
+        self.refresh_sessions()
+
+        self.repaint_timer = QTimer(self)
+        self.repaint_timer.setInterval(max(int(1000 / repaint_hz), 1))
+        self.repaint_timer.timeout.connect(self.refresh_view)
+        self.repaint_timer.start()
+        self.status_timer = QTimer(self)
+        self.status_timer.setInterval(500)
+        self.status_timer.timeout.connect(self.update_status)
+        self.status_timer.start()
+
+    # -- construction ----------------------------------------------------------------------
+    def _build_widgets(self) -> None:
+        self.arm_view = ArmView(side=str(self.settings.value("side", "right")))
+        self.setCentralWidget(self.arm_view)
+
+        self.sensors_panel = SensorsPanel()
+        self.sensors_panel.scan_requested.connect(lambda k: self.run_task(self.scan(k)))
+        self.sensors_panel.connect_requested.connect(
+            lambda k, u, lo: self.run_task(self.connect_devices(k, u, lo))
+        )
+        self.sensors_panel.disconnect_requested.connect(
+            lambda: self.run_task(self.disconnect_sensors())
+        )
+        self.sensors_panel.act_requested.connect(self.act)
+        self._dock("Sensors", self.sensors_panel, Qt.DockWidgetArea.LeftDockWidgetArea)
+
+        self.plots = PlotsPanel()
+        self._dock("Plots", self.plots, Qt.DockWidgetArea.RightDockWidgetArea)
+
+        rec = QWidget()
+        form = QFormLayout(rec)
+        self.subject_edit = QLineEdit(str(self.settings.value("subject_code", "")))
+        self.subject_edit.setPlaceholderText("e.g. S01")
+        self.side_box = _QComboBox()
+        self.side_box.addItems(["right", "left"])
+        self.side_box.setCurrentText(str(self.settings.value("side", "right")))
+        self.upper_len = self._length_box(_float(self.settings, "upper_length_m", 0.30))
+        self.lower_len = self._length_box(_float(self.settings, "lower_length_m", 0.35))
+        self.filter_box = _QComboBox()
+        self.filter_box.addItems(list(FILTERS))
+        self.filter_box.setCurrentText(str(self.settings.value("filter", "ekf")))
+        self.notes_edit = QLineEdit()
+        self.record_button = QPushButton("Start recording")
+        self.record_button.clicked.connect(self.toggle_recording)
+        form.addRow("Subject code", self.subject_edit)
+        form.addRow("Side", self.side_box)
+        form.addRow("Upper arm (m)", self.upper_len)
+        form.addRow("Forearm (m)", self.lower_len)
+        form.addRow("Filter", self.filter_box)
+        form.addRow("Notes", self.notes_edit)
+        form.addRow(self.record_button)
+        for w in (self.side_box, self.filter_box):
+            w.currentIndexChanged.connect(self._on_tracking_settings)
+        for sb in (self.upper_len, self.lower_len):
+            sb.valueChanged.connect(self._on_tracking_settings)
+        self._dock("Recording", rec, Qt.DockWidgetArea.LeftDockWidgetArea)
+
+        sessions = QWidget()
+        lay = QVBoxLayout(sessions)
+        self.session_list = QListWidget()
+        self.session_list.itemActivated.connect(
+            lambda item: self.run_task(self.open_session(Path(item.data(Qt.ItemDataRole.UserRole))))
+        )
+        lay.addWidget(self.session_list)
+        self._dock("Sessions", sessions, Qt.DockWidgetArea.LeftDockWidgetArea)
+
+        self.replay_bar = ReplayBar()
+        self.replay_bar.play_toggled.connect(self._on_replay_play)
+        self.replay_bar.scrubbed.connect(self._on_scrub)
+        self.replay_bar.speed_changed.connect(lambda s: setattr(self, "replay_speed", s))
+        self.replay_bar.reprocess_requested.connect(lambda f: self.run_task(self.reprocess(f)))
+        self.replay_bar.close_requested.connect(self.close_replay)
+        self.replay_dock = self._dock(
+            "Replay", self.replay_bar, Qt.DockWidgetArea.BottomDockWidgetArea
+        )
+        self.replay_dock.setVisible(False)
+        self.statusBar().showMessage("Not connected. Try “Demo: simulated sensors”.")
+
+    def _dock(self, title: str, widget: QWidget, area: Qt.DockWidgetArea) -> QDockWidget:
+        dock = QDockWidget(title, self)
+        dock.setObjectName(f"dock_{title.lower()}")
+        dock.setWidget(widget)
+        self.addDockWidget(area, dock)
+        return dock
+
+    @staticmethod
+    def _length_box(value: float) -> QDoubleSpinBox:
+        sb = QDoubleSpinBox()
+        sb.setRange(0.10, 0.60)
+        sb.setSingleStep(0.01)
+        sb.setDecimals(3)
+        sb.setValue(value)
+        return sb
+
+    def _build_actions(self) -> None:
+        mb = self.menuBar()
+        file_menu = mb.addMenu("&File")
+        self.open_action = self._action(file_menu, "&Open session…", self._open_dialog, "Ctrl+O")
+        self._action(file_menu, "Sessions &folder…", self._choose_folder)
+        file_menu.addSeparator()
+        self._action(file_menu, "&Quit", self.close, QKeySequence.StandardKey.Quit)
+        dev_menu = mb.addMenu("&Sensors")
+        self.demo_action = self._action(
+            dev_menu, "&Demo: simulated sensors", lambda: self.run_task(self.connect_simulated())
+        )
+        self._action(dev_menu, "&Disconnect", lambda: self.run_task(self.disconnect_sensors()))
+        self.calibrate_action = self._action(dev_menu, "&Calibrate…", self.open_calibration_wizard)
+        rec_menu = mb.addMenu("&Record")
+        self.record_action = self._action(rec_menu, "&Start/Stop", self.toggle_recording, "Ctrl+R")
+        view_menu = mb.addMenu("&View")
+        for i, name in enumerate(("front", "side", "top", "orbit"), start=1):
+            self._action(
+                view_menu,
+                f"&{name.title()}",
+                lambda n=name: self.arm_view.set_preset(n),
+                f"Ctrl+{i}",
+            )
+        view_menu.addSeparator()
+        self._action(view_menu, "&Reset layout", self.reset_layout)
+        help_menu = mb.addMenu("&Help")
+        self._action(help_menu, "&About 3DArm", self._about)
+        tb = self.addToolBar("Main")
+        tb.setObjectName("toolbar_main")
+        tb.addAction(self.demo_action)
+        tb.addAction(self.record_action)
+        tb.addAction(self.calibrate_action)
+        tb.addAction(self.open_action)
+
+    def _action(self, menu: Any, text: str, slot: Any, shortcut: Any = None) -> QAction:
+        act = QAction(text, self)
+        if shortcut is not None:
+            act.setShortcut(QKeySequence(shortcut))
+        act.triggered.connect(lambda _checked=False: slot())
+        menu.addAction(act)
+        return act
+
+    # -- settings --------------------------------------------------------------------------
+    def _restore_settings(self) -> None:
+        s = self.settings
+        geom, state = s.value("geometry"), s.value("window_state")
+        if isinstance(geom, QByteArray):
+            self.restoreGeometry(geom)
+        if isinstance(state, QByteArray):
+            self.restoreState(state)
+
+    def save_settings(self) -> None:
+        s = self.settings
+        s.setValue("settings_version", SETTINGS_VERSION)
+        s.setValue("geometry", self.saveGeometry())
+        s.setValue("window_state", self.saveState())
+        s.setValue("filter", self.filter_box.currentText())
+        s.setValue("side", self.side_box.currentText())
+        s.setValue("subject_code", self.subject_edit.text())
+        s.setValue("upper_length_m", self.upper_len.value())
+        s.setValue("lower_length_m", self.lower_len.value())
+        s.sync()
+
+    @property
+    def sessions_folder(self) -> Path:
+        return Path(str(self.settings.value("sessions_folder", str(default_sessions_folder()))))
+
+    def set_sessions_folder(self, folder: Path) -> None:
+        self.settings.setValue("sessions_folder", str(folder))
+        self.refresh_sessions()
+
+    def reset_layout(self) -> None:
+        self.restoreState(self._default_state)
+        self.replay_dock.setVisible(self.replay is not None)
+
+    # -- errors and tasks ------------------------------------------------------------------
+    def show_error(self, message: str) -> None:
+        """Tell the user (status bar + a non-modal message box) and log it."""
+        log.error("%s", message)
+        self.errors.append(message)
+        self.statusBar().showMessage(message, 15000)
+        box = QMessageBox(QMessageBox.Icon.Warning, "3DArm", message, parent=self)
+        box.setModal(False)
+        box.finished.connect(lambda _r, b=box: self._boxes.remove(b) if b in self._boxes else None)
+        self._boxes.append(box)
+        box.show()
+
+    def run_task(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task[Any]:
+        """Run ``coro`` on the loop; an exception becomes ``show_error``."""
+        task = asyncio.ensure_future(coro)
+        self._tasks.add(task)
+
+        def done(t: asyncio.Task[Any]) -> None:
+            self._tasks.discard(t)
+            if not t.cancelled() and t.exception() is not None:
+                exc = t.exception()
+                log.error("task failed", exc_info=exc)
+                self.show_error(f"{type(exc).__name__}: {exc}")
+
+        task.add_done_callback(done)
+        return task
+
+    # -- devices ---------------------------------------------------------------------------
+    def _make_tracker_factory(self, calibration: Any = None) -> Any:
+        s = self.settings
+        filter_name = str(s.value("filter", FILTERS[0]))
+        return pipeline_tracker_factory(
+            upper_length_m=_float(s, "upper_length_m", 0.30),
+            lower_length_m=_float(s, "lower_length_m", 0.35),
+            side=str(s.value("side", "right")),
+            filter_name=filter_name if filter_name in FILTERS else FILTERS[0],
+            calibration=calibration,
+        )
+
+    def _on_tracking_settings(self, *_: object) -> None:
+        self.save_settings()
+        if self.live.connected:
+            self.live.set_tracker_factory(self._make_tracker_factory(self.calibration))
+
+    async def scan(self, kind: str) -> list[DeviceInfo]:
+        self.statusBar().showMessage("Scanning…")
+        if kind == "sim":
+            self._discovery = SimulatedDiscovery(self._new_sim_arm())
+        else:
+            self._discovery = registry.create(kind)
+        found = await self._discovery.discover(5.0)
+        self.sensors_panel.set_devices(found)
+        self.statusBar().showMessage(f"Found {len(found)} device(s).", 5000)
+        return found
+
+    def _new_sim_arm(self, movement: str = "free") -> SimulatedArm:
+        from threedarm_gui.devices.simulated import Scenario, SimSettings
+
+        s = self.settings
+        self.sim_arm = SimulatedArm(
+            SimSettings(
+                upper_length_m=_float(s, "upper_length_m", 0.30),
+                lower_length_m=_float(s, "lower_length_m", 0.35),
+                side=str(s.value("side", "right")),
+            ),
+            Scenario(movement),
+            time_scale=self.sim_time_scale,
+        )
+        return self.sim_arm
+
+    async def connect_devices(self, kind: str, upper: DeviceInfo, lower: DeviceInfo) -> None:
+        if self._discovery is None:
+            await self.scan(kind)
+        assert self._discovery is not None
+        sources = {
+            "upper": self._discovery.open(upper, "upper"),
+            "lower": self._discovery.open(lower, "lower"),
+        }
+        await self._connect_sources(sources)
+
+    async def connect_simulated(self, movement: str = "free") -> None:
+        """One click demo: simulated person (still pose first, then ``movement``)."""
+        self.close_replay()
+        arm = self._new_sim_arm(movement)
+        self._discovery = SimulatedDiscovery(arm)
+        self.sensors_panel.set_devices([s.info for s in arm.sources.values()])
+        await self._connect_sources(dict(arm.sources))
+
+    async def _connect_sources(self, sources: dict[str, Any]) -> None:
+        self.close_replay()
+        self.calibration = None
+        self.live.set_tracker_factory(self._make_tracker_factory())
+        self.statusBar().showMessage("Connecting…")
+        await self.live.connect_sources(sources)
+        self.sensors_panel.set_connected(True)
+        self.plots.clear()
+        self.statusBar().showMessage(
+            "Streaming. Stand still, arm hanging down, for the still pose…"
+        )
+
+    async def disconnect_sensors(self) -> None:
+        if self.live.recorder.recording:
+            self.toggle_recording()
+        await self.live.disconnect_sources()
+        self.sensors_panel.set_connected(False)
+        self.statusBar().showMessage("Disconnected.", 5000)
+
+    def act(self, movement: str) -> None:
+        if self.sim_arm is None:
+            self.show_error("Acting out a movement needs the simulated sensors.")
+            return
+        self.sim_arm.act(movement)
+        self.statusBar().showMessage(f"Simulated person: {movement}", 5000)
+
+    def _on_phase(self, phase: str) -> None:
+        if phase == "tracking":
+            self.statusBar().showMessage("Calibrated from the still pose: tracking.", 5000)
+        elif phase == "still_pose":
+            self.statusBar().showMessage("Still pose: keep the arm hanging down, palm to thigh…")
+
+    def _on_calibrated(self, calibration: Any) -> None:
+        self.calibration = calibration
+
+    def open_calibration_wizard(self) -> None:
+        """Open the calibration wizard (issue 5) for the connected sensors.
+
+        The wizard module, when present, provides ``CalibrationWizard(window)``; it reaches
+        the live samples with ``window.live.add_listener``, the simulated person with
+        ``window.sim_arm.act`` and hands its result to ``apply_calibration``.
+        """
+        try:
+            from threedarm_gui.ui.calibration_wizard import CalibrationWizard
+        except ImportError:
+            QMessageBox.information(
+                self,
+                "Calibrate",
+                "The swing calibration wizard is not part of this version. Aligned calibration "
+                "runs on every connect: stand still with the arm hanging down for 10 s.",
+            )
+            return
+        self._wizard = CalibrationWizard(self)
+        self._wizard.show()
+
+    def apply_calibration(self, calibration: Any) -> None:
+        """Track with ``calibration`` (a ``BodyCalibration``) from now on."""
+        self.calibration = calibration
+        self.live.set_tracker_factory(self._make_tracker_factory(calibration))
+
+    # -- recording -------------------------------------------------------------------------
+    def recording_meta(self) -> RecordingMeta:
+        cal = self.calibration
+        return RecordingMeta(
+            subject_code=self.subject_edit.text(),
+            side=self.side_box.currentText(),
+            upper_length_m=self.upper_len.value(),
+            lower_length_m=self.lower_len.value(),
+            notes=self.notes_edit.text(),
+            calibration=cal.to_json() if cal is not None else None,
+            filter=self.filter_box.currentText(),
+        )
+
+    def toggle_recording(self) -> None:
+        rec = self.live.recorder
+        if rec.recording:
+            path = self.live.stop_recording()
+            self.record_button.setText("Start recording")
+            self.statusBar().showMessage(f"Saved {path}", 10000)
+            self.refresh_sessions()
+            return
+        if not self.live.connected:
+            self.show_error("Connect sensors before recording.")
+            return
+        try:
+            path = self.live.start_recording(self.sessions_folder, self.recording_meta())
+        except OSError as exc:
+            self.show_error(f"Cannot record in {self.sessions_folder}: {exc}")
+            return
+        self.record_button.setText("Stop recording")
+        self.statusBar().showMessage(f"Recording to {path}")
+
+    def refresh_sessions(self) -> None:
+        self.session_list.clear()
+        folder = self.sessions_folder
+        if not folder.is_dir():
+            return
+        files = sorted(
+            (p for p in folder.glob("*.csv") if not p.name.endswith((".truth.csv", ".out.csv"))),
+            key=lambda p: p.stat().st_mtime,
+            reverse=True,
+        )
+        for p in files:
+            item = QListWidgetItem(p.stem)
+            item.setData(Qt.ItemDataRole.UserRole, str(p))
+            item.setToolTip(str(p))
+            self.session_list.addItem(item)
+
+    def _choose_folder(self) -> None:
+        folder = QFileDialog.getExistingDirectory(
+            self, "Sessions folder", str(self.sessions_folder)
+        )
+        if folder:
+            self.set_sessions_folder(Path(folder))
+
+    # -- replay ----------------------------------------------------------------------------
+    def _open_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Open session", str(self.sessions_folder), "Sessions (*.csv)"
+        )
+        if path:
+            self.run_task(self.open_session(Path(path)))
+
+    async def open_session(self, path: Path, filter_name: str | None = None) -> ReplayData:
+        """Read and process ``path`` off the UI thread, then show it on the replay bar."""
+        if self.live.connected:
+            await self.disconnect_sensors()
+        filt = filter_name or self.filter_box.currentText()
+        self.statusBar().showMessage(f"Processing {path.name} with {filt}…")
+        loop = asyncio.get_running_loop()
+        data = await loop.run_in_executor(None, process_file, path, filt)
+        self.replay, self.replay_previous = data, None
+        self.replay_t = data.t_start
+        self.replay_bar.set_range(data.t_start, data.t_end)
+        self.replay_bar.filter_box.setCurrentText(filt)
+        self.replay_bar.compare_label.setText("")
+        self.replay_dock.setVisible(True)
+        self.arm_view.set_ghost(None, None)
+        self.plots.clear()
+        self._show_replay_frame()
+        self.statusBar().showMessage(f"Replay: {path.name} ({filt})", 5000)
+        return data
+
+    async def reprocess(self, filter_name: str) -> None:
+        if self.replay is None:
+            return
+        loop = asyncio.get_running_loop()
+        data = await loop.run_in_executor(None, process_file, self.replay.path, filter_name)
+        self.replay_previous, self.replay = self.replay, data
+        diff = wrist_difference_m(data, self.replay_previous)
+        self.replay_bar.compare_label.setText(
+            f"grey: {self.replay_previous.filter_name}; wrist RMS diff {100 * diff:.1f} cm"
+        )
+        self._show_replay_frame()
+
+    def close_replay(self) -> None:
+        if self.replay is None:
+            return
+        self.replay = self.replay_previous = None
+        self.replay_bar.play_button.setChecked(False)
+        self.replay_dock.setVisible(False)
+        self.arm_view.set_ghost(None, None)
+        self.plots.clear()
+
+    def _on_replay_play(self, playing: bool) -> None:
+        self.replay_playing = playing
+        self._last_tick = time.perf_counter()
+        if playing and self.replay is not None and self.replay_t >= self.replay.t_end:
+            self.replay_t = self.replay.t_start
+
+    def _on_scrub(self, t: float) -> None:
+        self.replay_t = t
+        self._show_replay_frame()
+
+    def _show_replay_frame(self) -> None:
+        data = self.replay
+        if data is None or not len(data.poses):
+            return
+        i = data.index_at(self.replay_t)
+        p = data.poses
+        self.arm_view.set_pose(p[i, 1:4], p[i, 4:7])
+        j = data.index_at(self.replay_t - TRAIL_S)
+        self.arm_view.set_trails(p[j : i + 1, 1:4], p[j : i + 1, 4:7])
+        prev = self.replay_previous
+        if prev is not None and len(prev.poses):
+            k = prev.index_at(self.replay_t)
+            self.arm_view.set_ghost(prev.poses[k, 1:4], prev.poses[k, 4:7])
+        self.plots.show_data(data.raw, p[: i + 1], t_now=self.replay_t)
+        self.replay_bar.set_time(self.replay_t)
+
+    # -- repaint ---------------------------------------------------------------------------
+    def refresh_view(self) -> None:
+        """Pull the newest data and redraw (the repaint timer's slot; never blocks)."""
+        now = time.perf_counter()
+        if self.replay is not None:
+            if self.replay_playing:
+                self.replay_t = min(self.replay_t + (now - self._last_tick) * self.replay_speed,
+                                    self.replay.t_end)  # fmt: skip
+                if self.replay_t >= self.replay.t_end:
+                    self.replay_bar.play_button.setChecked(False)
+                self._show_replay_frame()
+            self._last_tick = now
+            self.frames += 1
+            return
+        w = self.live.worker
+        total = w.poses.total
+        if total == self._painted_total:
+            return
+        self._painted_total = total
+        n = int(max(self.plots.window_s, TRAIL_S) * 120)
+        poses = w.poses.latest(n)
+        if len(poses):
+            last = poses[-1]
+            self.arm_view.set_pose(last[1:4], last[4:7])
+            trail = poses[poses[:, 0] >= last[0] - TRAIL_S]
+            self.arm_view.set_trails(trail[:, 1:4], trail[:, 4:7])
+        raw = {k: r.latest(n) for k, r in w.raw.items()}
+        self.plots.show_data(raw, poses)
+        if len(poses):
+            self.latencies_s.append(time.perf_counter() - float(poses[-1, -1]))
+        self.frames += 1
+
+    def update_status(self) -> None:
+        statuses: dict[str, tuple[str, DeviceStatus]] = {
+            k: (s.info.name, s.status()) for k, s in self.live.sources.items()
+        }
+        self.sensors_panel.show_status(statuses)
+        rec = self.live.recorder
+        if rec.recording:
+            counts = ", ".join(f"{k} {v}" for k, v in sorted(rec.counts.items()))
+            self.statusBar().showMessage(f"Recording {rec.last_t_s:.1f} s ({counts})")
+        dropped = self.live.queue.dropped
+        if dropped:
+            self.sensors_panel.setToolTip(f"Display skipped {dropped} samples (recording kept all)")
+
+    # -- misc ------------------------------------------------------------------------------
+    def _about(self) -> None:
+        QMessageBox.about(
+            self,
+            "About 3DArm",
+            f"<b>3DArm {__version__}</b><br>Inertial upper-limb tracking with two 9-axis IMUs."
+            "<br>Open source (MIT).",
+        )
+
+    async def shutdown(self) -> None:
+        await self.live.shutdown()
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        self.save_settings()
+        self.repaint_timer.stop()
+        self.status_timer.stop()
+        self.live.stop_recording()
+        for src in list(self.live.sources.values()):
+            # Closing must not wait on the loop; the sources stop with the loop.
+            self.run_task(src.stop())
+        self.live.worker.request_stop()
+        self.live.worker.wait(2000)
+        super().closeEvent(event)

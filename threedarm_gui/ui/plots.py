@@ -1,0 +1,184 @@
+"""Live plots (pyqtgraph): raw sensor signals, elbow and wrist positions, joint angles.
+
+One scrolling time window for all plots (length chosen by the user); Pause freezes them so
+the user can zoom and pan with the mouse (pyqtgraph's own interaction); Resume follows the
+newest data again. ``show_data`` is called from the main window's repaint timer with arrays
+pulled from the worker's ring buffers (live) or from a processed session (replay).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from numpy.typing import NDArray
+from PySide6.QtCore import Signal
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QHBoxLayout,
+    QLabel,
+    QVBoxLayout,
+    QWidget,
+)
+
+Array = NDArray[np.float64]
+
+XYZ_PENS = ("#ff5555", "#55dd55", "#5599ff")
+QUANTITIES: dict[str, tuple[str, str, int]] = {
+    # key: (label, unit, first column in the raw ring: t, ax..az, gx..gz, mx..mz)
+    "acc": ("Accelerometer", "m/s²", 1),
+    "gyr": ("Gyroscope", "rad/s", 4),
+    "mag": ("Magnetometer", "µT", 7),
+}
+
+
+class PlotsPanel(QWidget):
+    """Raw (selectable sensor and quantity), elbow/wrist xyz and angle plots."""
+
+    paused_changed = Signal(bool)
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.sensor_box = QComboBox()
+        self.sensor_box.addItems(["upper", "lower"])
+        self.quantity_box = QComboBox()
+        for key, (label, _unit, _c) in QUANTITIES.items():
+            self.quantity_box.addItem(label, key)
+        self.pause_box = QCheckBox("Pause")
+        self.window_box = QDoubleSpinBox()
+        self.window_box.setRange(2.0, 120.0)
+        self.window_box.setValue(10.0)
+        self.window_box.setSuffix(" s")
+        self.window_box.setToolTip("Length of the scrolling time window")
+        bar = QHBoxLayout()
+        for w in (
+            QLabel("Sensor"),
+            self.sensor_box,
+            QLabel("Signal"),
+            self.quantity_box,
+            QLabel("Window"),
+            self.window_box,
+            self.pause_box,
+        ):
+            bar.addWidget(w)
+        bar.addStretch(1)
+
+        self.graphics = pg.GraphicsLayoutWidget()
+        self.graphics.setBackground("#1c1e26")
+        self.raw_plot = self.graphics.addPlot(row=0, col=0)
+        self.elbow_plot = self.graphics.addPlot(row=1, col=0)
+        self.wrist_plot = self.graphics.addPlot(row=2, col=0)
+        self.angle_plot = self.graphics.addPlot(row=3, col=0)
+        self.plots = (self.raw_plot, self.elbow_plot, self.wrist_plot, self.angle_plot)
+        for p in self.plots[1:]:
+            p.setXLink(self.raw_plot)
+        for p in self.plots:
+            p.showGrid(x=True, y=True, alpha=0.25)
+            p.addLegend(offset=(5, 5), labelTextSize="8pt", colCount=3)
+            p.setClipToView(True)
+            p.setDownsampling(auto=True, mode="peak")
+        self.raw_curves = [
+            self.raw_plot.plot(pen=pg.mkPen(c, width=1), name=n)
+            for c, n in zip(XYZ_PENS, "xyz", strict=True)
+        ]
+        self.elbow_curves = [
+            self.elbow_plot.plot(pen=pg.mkPen(c, width=1), name=f"elbow {n}")
+            for c, n in zip(XYZ_PENS, "xyz", strict=True)
+        ]
+        self.wrist_curves = [
+            self.wrist_plot.plot(pen=pg.mkPen(c, width=1), name=f"wrist {n}")
+            for c, n in zip(XYZ_PENS, "xyz", strict=True)
+        ]
+        self.flexion_curve = self.angle_plot.plot(
+            pen=pg.mkPen("#ffaa00", width=1), name="elbow flexion"
+        )
+        self.elevation_curve = self.angle_plot.plot(
+            pen=pg.mkPen("#cc66ff", width=1), name="shoulder elevation"
+        )
+        self.elbow_plot.setLabel("left", "elbow", units="m")
+        self.wrist_plot.setLabel("left", "wrist", units="m")
+        self.angle_plot.setLabel("left", "angle (°)")
+        self.angle_plot.setLabel("bottom", "time", units="s")
+        self._update_raw_label()
+        self.quantity_box.currentIndexChanged.connect(self._update_raw_label)
+        self.sensor_box.currentIndexChanged.connect(self._update_raw_label)
+        self.pause_box.toggled.connect(self._on_pause)
+
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addLayout(bar)
+        layout.addWidget(self.graphics, 1)
+
+    # -- state ------------------------------------------------------------------------------
+    @property
+    def paused(self) -> bool:
+        return self.pause_box.isChecked()
+
+    @property
+    def window_s(self) -> float:
+        return float(self.window_box.value())
+
+    @property
+    def sensor(self) -> str:
+        return self.sensor_box.currentText()
+
+    @property
+    def quantity(self) -> str:
+        return str(self.quantity_box.currentData())
+
+    def _update_raw_label(self) -> None:
+        label, unit, _c = QUANTITIES[self.quantity]
+        self.raw_plot.setLabel("left", f"{self.sensor} {label.lower()} ({unit})")
+
+    def _on_pause(self, paused: bool) -> None:
+        for p in self.plots:
+            p.enableAutoRange(y=not paused)
+        self.paused_changed.emit(paused)
+
+    # -- data -----------------------------------------------------------------------------
+    def show_data(self, raw: dict[str, Array], poses: Array, t_now: float | None = None) -> None:
+        """Show the window ending at ``t_now`` (default: the newest time).
+
+        ``raw[sensor]`` (n, 10): t, acc, gyr, mag; ``poses`` (m, ≥17) in the worker's
+        ``POSE_COLUMNS`` order.
+        """
+        if self.paused:
+            return
+        r = raw.get(self.sensor)
+        times = [a[-1, 0] for a in (r, poses) if a is not None and len(a)]
+        if not times:
+            return
+        t1 = float(max(times)) if t_now is None else t_now
+        t0 = t1 - self.window_s
+        if r is not None and len(r):
+            r = _window(r, t0, t1)
+            c = QUANTITIES[self.quantity][2]
+            for i, curve in enumerate(self.raw_curves):
+                curve.setData(r[:, 0], r[:, c + i])
+        if len(poses):
+            p = _window(poses, t0, t1)
+            t = p[:, 0]
+            for i, curve in enumerate(self.elbow_curves):
+                curve.setData(t, p[:, 1 + i])
+            for i, curve in enumerate(self.wrist_curves):
+                curve.setData(t, p[:, 4 + i])
+            self.flexion_curve.setData(t, p[:, 15])
+            self.elevation_curve.setData(t, p[:, 16])
+        self.raw_plot.setXRange(t0, t1, padding=0.0)
+
+    def clear(self) -> None:
+        for curve in (
+            *self.raw_curves,
+            *self.elbow_curves,
+            *self.wrist_curves,
+            self.flexion_curve,
+            self.elevation_curve,
+        ):
+            curve.setData([], [])
+
+
+def _window(a: Array, t0: float, t1: float) -> Array:
+    """Rows of ``a`` (sorted by column 0) with t0 ≤ t ≤ t1."""
+    i0, i1 = np.searchsorted(a[:, 0], [t0, t1], side="right")
+    return a[max(i0 - 1, 0) : i1]
