@@ -1,0 +1,459 @@
+"""The library call: a swing calibration from a recording, with its quality report."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.swing_calibration.estimate import (
+    LeverArmFit,
+    StillStats,
+    SwingAxis,
+    axis_tilt_deg,
+    fit_lever_arm,
+    sensor_to_segment,
+    still_stats,
+    swing_axis,
+)
+from threedarm_gui.core.swing_calibration.phases import PhaseParams, SwingPhases, detect_phases
+from threedarm_gui.core.swing_calibration.quality import (
+    QualityCheck,
+    QualityLimits,
+    QualityReport,
+    at_least,
+    at_most,
+)
+from threedarm_gui.core.swing_calibration.signals import (
+    SENSORS,
+    CalibrationError,
+    CommonGrid,
+    angle_between_vectors_deg,
+    resample_streams,
+)
+from threedarm_gui.core.triad import triad_matrix
+
+Array = NDArray[np.float64]
+
+#: Samples dropped at both ends of the still pose (the smoothing reaches across the edge).
+_GUARD_S = 0.15
+#: Rest samples kept around the swing (they obey the model too: ω = 0, f = g·u).
+_SWING_MARGIN_S = 0.2
+
+
+@dataclass(frozen=True)
+class SensorEstimate:
+    """What the swing says about one sensor (sensor axes unless named otherwise).
+
+    ``r_gb_m``: the shoulder-to-sensor vector in GB at the still pose (≈ (0, 0, −d)).
+    """
+
+    still: StillStats
+    axis: SwingAxis
+    tilt_deg: float
+    fit: LeverArmFit
+    sensor_to_segment: Array
+    r_gb_m: Array
+
+
+@dataclass
+class SwingCalibrationResult:
+    """Result of :func:`calibrate_swing`.
+
+    ``calibration`` is ``None`` when a check refused it (``ok`` False; the reason is
+    ``report.first_failure.message``). ``swapped``: the streams labelled upper and lower were
+    exchanged (only with ``correct_swap=True``): the caller must exchange them as well.
+    """
+
+    calibration: BodyCalibration | None
+    report: QualityReport
+    phases: SwingPhases | None
+    sensors: dict[str, SensorEstimate] = field(default_factory=dict)
+    swapped: bool = False
+    estimated_upper_length_m: float = float("nan")
+    estimated_lower_length_m: float = float("nan")
+
+    @property
+    def ok(self) -> bool:
+        return self.calibration is not None and self.report.ok
+
+    @property
+    def reason(self) -> str:
+        """The first failure's advice, or an empty string."""
+        first = self.report.first_failure
+        return first.message if first is not None else ""
+
+    def raise_for_quality(self) -> BodyCalibration:
+        """The calibration, or :class:`CalibrationError` with the first failed check's advice."""
+        if self.calibration is None or not self.report.ok:
+            raise CalibrationError(self.reason or "the swing calibration failed")
+        return self.calibration
+
+
+def _sensor_estimate(
+    grid: CommonGrid, sensor: str, still: slice, swing: slice, side: str
+) -> SensorEstimate:
+    st = still_stats(
+        grid.acc[sensor][still], grid.gyr[sensor][still], grid.mag[sensor][still], grid.dt
+    )
+    gyr = grid.gyr[sensor][swing] - st.gyro_bias_rad_s
+    ax = swing_axis(gyr, grid.dt)
+    fit = fit_lever_arm(grid.acc[sensor][swing], gyr, st.up, st.gravity_m_s2, grid.dt)
+    q = sensor_to_segment(st.up, ax.axis, side)
+    return SensorEstimate(
+        still=st,
+        axis=ax,
+        tilt_deg=axis_tilt_deg(st.up, ax.axis),
+        fit=fit,
+        sensor_to_segment=q,
+        r_gb_m=qt.rotate(q, fit.r_m),
+    )
+
+
+def _q_enu_gb(est: dict[str, SensorEstimate]) -> Array:
+    """GB relative to ENU from each sensor's still-pose TRIAD, averaged (Markley)."""
+    qs = []
+    for e in est.values():
+        try:
+            r_enu_sensor = triad_matrix(e.still.up, e.still.mag_uT)
+        except ValueError:
+            continue  # no usable magnetometer: the heading stays arbitrary
+        r_sensor_gb = qt.to_matrix(qt.conjugate(e.sensor_to_segment))
+        qs.append(qt.from_matrix(r_enu_sensor @ r_sensor_gb))
+    if not qs:
+        return qt.IDENTITY.copy()
+    return qt.average(np.stack(qs))
+
+
+def _mag_norm_dip(st: StillStats) -> tuple[float, float]:
+    n = float(np.linalg.norm(st.mag_uT))
+    if not math.isfinite(n) or n == 0.0:
+        return float("nan"), float("nan")
+    return n, math.asin(max(-1.0, min(1.0, -float(st.mag_uT @ st.up) / n)))
+
+
+def _still_checks(
+    report: QualityReport, est: dict[str, SensorEstimate], lim: QualityLimits, phases: SwingPhases
+) -> None:
+    hold = f"let the arm hang still at your side for at least {lim.min_still_s:g} s before swinging"
+    report.add(
+        at_least(
+            "still_pose_duration",
+            phases.still_duration_s,
+            lim.min_still_s,
+            "s",
+            f"The still pose before the swing was too short ({phases.still_duration_s:.1f} s): "
+            + hold
+            + ".",
+        )
+    )
+    spread = max(e.still.spread_deg for e in est.values())
+    rms = max(e.still.gyro_rms_rad_s for e in est.values())
+    moved = max(spread / lim.still_max_spread_deg, rms / lim.still_max_gyro_rms_rad_s)
+    report.add(
+        at_most(
+            "still_pose_steady",
+            spread,
+            lim.still_max_spread_deg,
+            "deg",
+            f"You moved during the still pose (the arm's tilt wandered by {spread:.1f}°, "
+            f"rotation rate {math.degrees(rms):.1f}°/s): {hold}, without swaying.",
+        )
+        if moved <= 1.0
+        else QualityCheck(
+            "still_pose_steady",
+            False,
+            spread,
+            lim.still_max_spread_deg,
+            "deg",
+            f"You moved during the still pose (the arm's tilt wandered by {spread:.1f}°, "
+            f"rotation rate {math.degrees(rms):.1f}°/s): {hold}, without swaying.",
+        )
+    )
+
+
+def _swing_checks(
+    report: QualityReport,
+    est: dict[str, SensorEstimate],
+    lim: QualityLimits,
+    phases: SwingPhases,
+    rate_mismatch: float,
+) -> None:
+    up = est[UPPER]
+    amp = up.axis.amplitude_deg
+    report.add(
+        at_least(
+            "swing_amplitude",
+            amp,
+            lim.min_amplitude_deg,
+            "deg",
+            f"The swing was too small ({amp:.0f}°): swing the straight arm out to the side "
+            "up to about shoulder height (60–90°) and back down.",
+        )
+    )
+    peak = max(e.axis.peak_rate_rad_s for e in est.values())
+    report.add(
+        at_most(
+            "swing_speed",
+            peak,
+            lim.max_peak_rate_rad_s,
+            "rad/s",
+            f"The swing was too fast ({math.degrees(peak):.0f}°/s): swing more slowly, taking "
+            "about two to four seconds out and back.",
+        )
+    )
+    report.add(
+        at_least(
+            "swing_duration",
+            phases.swing_duration_s,
+            lim.min_swing_duration_s,
+            "s",
+            f"The swing was too quick ({phases.swing_duration_s:.1f} s): swing more slowly, "
+            "taking about two to four seconds out and back.",
+        )
+    )
+    tilt = max(e.tilt_deg for e in est.values())
+    wobble = max(e.axis.wobble_deg for e in est.values())
+    why = (
+        "the swing leant forward or backward"
+        if tilt >= wobble
+        else "the arm did not stay in one plane"
+    )
+    report.add(
+        at_most(
+            "swing_plane",
+            max(tilt, wobble),
+            lim.max_plane_deviation_deg,
+            "deg",
+            f"The swing was not in the coronal plane ({why}, {max(tilt, wobble):.0f}°): swing "
+            "straight out to the side, in line with your shoulders, and back along the same "
+            "path.",
+        )
+    )
+    # A straight rigid arm: both sensors see the same swing axis at the same angle to the
+    # vertical, and the two shoulder-to-sensor vectors are parallel in GB.
+    axis_mismatch = abs(
+        math.degrees(math.asin(float(np.clip(est[UPPER].axis.axis @ est[UPPER].still.up, -1, 1))))
+        - math.degrees(math.asin(float(np.clip(est[LOWER].axis.axis @ est[LOWER].still.up, -1, 1))))
+    )
+    r_mismatch = float(angle_between_vectors_deg(est[UPPER].r_gb_m, est[LOWER].r_gb_m))
+    bent = max(axis_mismatch, r_mismatch)
+    report.add(
+        at_most(
+            "elbow_straight",
+            bent,
+            lim.max_elbow_angle_deg,
+            "deg",
+            f"The elbow was bent during the swing (the forearm was {bent:.0f}° off the upper "
+            "arm's line): keep the whole arm straight, elbow locked, from the still pose to "
+            "the end of the swing.",
+        )
+    )
+    report.add(
+        at_most(
+            "elbow_steady",
+            rate_mismatch,
+            lim.max_rate_mismatch,
+            "",
+            f"The forearm turned differently from the upper arm during the swing (rates differ "
+            f"by {100 * rate_mismatch:.0f}%): keep the elbow straight and the wrist relaxed "
+            "while swinging.",
+        )
+    )
+
+
+def calibrate_swing(
+    streams: dict[str, SensorStream],
+    *,
+    upper_length_m: float | None = None,
+    lower_length_m: float | None = None,
+    side: str = "right",
+    correct_swap: bool = False,
+    limits: QualityLimits | None = None,
+    phase_params: PhaseParams | None = None,
+) -> SwingCalibrationResult:
+    """Sensor-to-segment rotations, GB frame and lengths from a still pose and one swing.
+
+    ``streams``: the recording (``upper`` and ``lower`` :class:`SensorStream`), starting with
+    the arm hanging still, then one swing of the straight arm out to the side and back, then
+    still again. Lengths (m) given by the caller are used as they are; missing ones are
+    estimated. ``side``: "right" or "left". ``correct_swap``: if the sensor labelled upper
+    is on the forearm, exchange them (``result.swapped``) instead of refusing.
+
+    Never raises for a bad execution: the result's ``report`` says what went wrong and
+    ``calibration`` is ``None``. Raises :class:`CalibrationError` only when the input cannot
+    be used at all (a sensor missing, no overlap). Use ``result.raise_for_quality()`` to get
+    an exception with the first failed check's advice.
+    """
+    if side not in ("right", "left"):
+        raise CalibrationError(f"side must be 'right' or 'left', got {side!r}")
+    lim = limits or QualityLimits()
+    pp = phase_params or PhaseParams(min_still_s=0.0)
+    grid = resample_streams(streams)
+    report = QualityReport()
+    try:
+        phases = detect_phases(grid, pp)
+    except CalibrationError as exc:
+        report.add(QualityCheck("phases", False, float("nan"), float("nan"), "", str(exc)))
+        return SwingCalibrationResult(None, report, None)
+    guard = round(_GUARD_S / grid.dt)
+    i0, i1 = grid.index(phases.t_still_start), grid.index(phases.t_still_end)
+    still = slice(i0 + guard if i1 - i0 > 4 * guard else i0, max(i1 - guard, i0 + 1) + 1)
+    margin = round(_SWING_MARGIN_S / grid.dt)
+    swing = slice(i1, min(grid.index(phases.t_swing_end) + margin, len(grid.t)))
+    if still.stop - still.start < 10:
+        report.add(
+            at_least(
+                "still_pose_duration",
+                phases.still_duration_s,
+                lim.min_still_s,
+                "s",
+                "The still pose before the swing was too short: let the arm hang still at "
+                f"your side for at least {lim.min_still_s:g} s before swinging.",
+            )
+        )
+        return SwingCalibrationResult(None, report, phases)
+    try:
+        est = {s: _sensor_estimate(grid, s, still, swing, side) for s in SENSORS}
+    except (CalibrationError, np.linalg.LinAlgError) as exc:
+        report.add(QualityCheck("estimation", False, float("nan"), float("nan"), "", str(exc)))
+        return SwingCalibrationResult(None, report, phases)
+
+    _still_checks(report, est, lim, phases)
+    w_u = np.linalg.norm(grid.gyr[UPPER][swing] - est[UPPER].still.gyro_bias_rad_s, axis=1)
+    w_l = np.linalg.norm(grid.gyr[LOWER][swing] - est[LOWER].still.gyro_bias_rad_s, axis=1)
+    rate_mismatch = float(np.sqrt(np.mean((w_l - w_u) ** 2) / max(np.mean(w_u**2), 1e-12)))
+    _swing_checks(report, est, lim, phases, rate_mismatch)
+
+    r_u, r_l = est[UPPER].fit.radius_m, est[LOWER].fit.radius_m
+    swapped = r_u > r_l
+    if swapped and correct_swap:
+        again = calibrate_swing(
+            {UPPER: streams[LOWER], LOWER: streams[UPPER]},
+            upper_length_m=upper_length_m,
+            lower_length_m=lower_length_m,
+            side=side,
+            correct_swap=False,
+            limits=lim,
+            phase_params=phase_params,
+        )
+        again.swapped = True
+        again.report.checks.insert(
+            0,
+            QualityCheck(
+                "sensors_order",
+                True,
+                r_u - r_l,
+                0.0,
+                "m",
+                "The sensor labelled upper was on the forearm; the two were exchanged.",
+                "warning",
+            ),
+        )
+        return again
+    report.add(
+        at_most(
+            "sensors_order",
+            r_u - r_l,
+            0.0,
+            "m",
+            f"The sensors are swapped: the one labelled 'upper' travels on the larger radius "
+            f"({100 * r_u:.0f} cm vs {100 * r_l:.0f} cm). Put the upper sensor near the elbow "
+            "and the lower one near the wrist (or exchange their labels) and calibrate again.",
+        )
+    )
+
+    est_upper = r_u
+    est_lower = r_l - r_u
+    l_u = est_upper if upper_length_m is None else float(upper_length_m)
+    l_l = est_lower if lower_length_m is None else float(lower_length_m)
+    lo, hi = lim.length_range_m
+    for name, value in (("upper", l_u), ("lower", l_l)):
+        inside = lo <= value <= hi
+        report.add(
+            QualityCheck(
+                f"{name}_length_plausible",
+                inside,
+                value,
+                hi if value > hi else lo,
+                "m",
+                f"The {name} arm length came out as {100 * value:.1f} cm, outside "
+                f"{100 * lo:.0f}–{100 * hi:.0f} cm: check that the sensors sit near the elbow "
+                "and near the wrist, keep the arm straight, and swing again (or give the "
+                "measured lengths).",
+            )
+        )
+    rel = max(e.fit.relative_residual for e in est.values())
+    report.add(
+        at_most(
+            "fit_residual",
+            rel,
+            lim.max_relative_residual,
+            "",
+            f"The swing does not fit a straight arm turning about the shoulder (residual "
+            f"{100 * rel:.0f}% of the signal): keep the shoulder and trunk still, strap the "
+            "sensors firmly, and swing again.",
+        )
+    )
+    if upper_length_m is None or lower_length_m is None:
+        std = max(est[UPPER].fit.radius_std_m, est[LOWER].fit.radius_std_m)
+        report.add(
+            at_most(
+                "length_precision",
+                std,
+                lim.max_length_std_m,
+                "m",
+                f"The swing does not determine the lengths well enough (±{100 * std:.1f} cm): "
+                "swing a bit faster and higher, or give the measured lengths.",
+            )
+        )
+    for name, given, estimate in (
+        ("upper", upper_length_m, est_upper),
+        ("lower", lower_length_m, est_lower),
+    ):
+        if given is not None:
+            report.add(
+                at_most(
+                    f"{name}_length_agrees",
+                    abs(float(given) - estimate),
+                    lim.max_given_length_difference_m,
+                    "m",
+                    f"The given {name} arm length ({100 * float(given):.1f} cm) differs from "
+                    f"the swing's estimate ({100 * estimate:.1f} cm): check the measurement.",
+                    severity="warning",
+                )
+            )
+
+    calibration = None
+    if report.ok:
+        norm_u, dip_u = _mag_norm_dip(est[UPPER].still)
+        norm_l, dip_l = _mag_norm_dip(est[LOWER].still)
+        calibration = BodyCalibration(
+            q_enu_gb=_q_enu_gb(est),
+            upper_sensor_to_segment=est[UPPER].sensor_to_segment,
+            lower_sensor_to_segment=est[LOWER].sensor_to_segment,
+            upper_length_m=l_u,
+            lower_length_m=l_l,
+            side=side,
+            gyro_bias_upper_rad_s=est[UPPER].still.gyro_bias_rad_s,
+            gyro_bias_lower_rad_s=est[LOWER].still.gyro_bias_rad_s,
+            method="swing",
+            mag_norm_upper_uT=norm_u,
+            mag_norm_lower_uT=norm_l,
+            mag_dip_upper_rad=dip_u,
+            mag_dip_lower_rad=dip_l,
+        )
+    return SwingCalibrationResult(
+        calibration,
+        report,
+        phases,
+        sensors=est,
+        swapped=False,
+        estimated_upper_length_m=est_upper,
+        estimated_lower_length_m=est_lower,
+    )

@@ -1,0 +1,111 @@
+"""Signal helpers of the swing calibration: a common time grid, smoothing, differentiation.
+
+The two sensors have their own clocks, rates and packet losses (session format), while the
+calibration compares them sample by sample, so both are put on one uniform grid first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import uniform_filter1d
+from scipy.signal import savgol_filter
+
+from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+
+Array = NDArray[np.float64]
+
+#: Sensors the swing calibration needs, in the order they are reported.
+SENSORS: tuple[str, str] = (UPPER, LOWER)
+
+
+class CalibrationError(Exception):
+    """The calibration cannot be done; the message says what the user should do."""
+
+
+@dataclass(frozen=True)
+class CommonGrid:
+    """Both sensors linearly interpolated onto one uniform time grid.
+
+    ``t`` (N,) s; ``dt`` s; ``acc[sensor]`` (N, 3) m/s², ``gyr[sensor]`` (N, 3) rad/s,
+    ``mag[sensor]`` (N, 3) µT, all in that sensor's axes.
+    """
+
+    t: Array
+    dt: float
+    acc: dict[str, Array]
+    gyr: dict[str, Array]
+    mag: dict[str, Array]
+
+    def index(self, t_s: float) -> int:
+        """Grid index nearest to time ``t_s`` (clipped to the grid)."""
+        i = round((t_s - float(self.t[0])) / self.dt)
+        return min(max(i, 0), len(self.t) - 1)
+
+
+def _interp(t_new: Array, t: Array, x: Array) -> Array:
+    out: Array = np.stack([np.interp(t_new, t, x[:, k]) for k in range(x.shape[1])], axis=1)
+    return out
+
+
+def resample_streams(streams: dict[str, SensorStream]) -> CommonGrid:
+    """Interpolate the upper and lower streams onto a grid at the upper sensor's median rate.
+
+    Raises :class:`CalibrationError` when a sensor is missing, has too few samples or the two
+    recordings do not overlap.
+    """
+    for name in SENSORS:
+        s = streams.get(name)
+        if s is None:
+            raise CalibrationError(f"the recording has no '{name}' sensor; both are needed")
+        if len(s) < 10:
+            raise CalibrationError(f"the '{name}' sensor has only {len(s)} samples")
+    up, lo = streams[UPPER], streams[LOWER]
+    dt = float(np.median(np.diff(up.t)))
+    if not np.isfinite(dt) or dt <= 0.0:
+        raise CalibrationError("the upper sensor's time stamps are not increasing")
+    t0 = max(float(up.t[0]), float(lo.t[0]))
+    t1 = min(float(up.t[-1]), float(lo.t[-1]))
+    if t1 - t0 < 20 * dt:
+        raise CalibrationError("the two sensors' recordings do not overlap in time")
+    n = int(np.floor((t1 - t0) / dt)) + 1
+    t = t0 + dt * np.arange(n, dtype=np.float64)
+    acc = {k: _interp(t, streams[k].t, streams[k].acc) for k in SENSORS}
+    gyr = {k: _interp(t, streams[k].t, streams[k].gyr) for k in SENSORS}
+    mag = {k: _interp(t, streams[k].t, streams[k].mag) for k in SENSORS}
+    return CommonGrid(t=t, dt=dt, acc=acc, gyr=gyr, mag=mag)
+
+
+def odd_window(seconds: float, dt: float, minimum: int = 3) -> int:
+    """Number of samples (odd, ≥ ``minimum``) covering about ``seconds`` at step ``dt``."""
+    n = max(minimum, round(seconds / dt))
+    return n if n % 2 == 1 else n + 1
+
+
+def moving_average(x: Array, n: int) -> Array:
+    """Centred moving average over ``n`` samples along axis 0 (edges use the nearest value)."""
+    out: Array = uniform_filter1d(np.asarray(x, dtype=np.float64), size=n, axis=0, mode="nearest")
+    return out
+
+
+def smooth_and_derivative(x: Array, dt: float, window_s: float) -> tuple[Array, Array]:
+    """Savitzky–Golay (cubic) smoothing of ``x`` (N, k) and its time derivative (units/s).
+
+    The same window is used for both so that a signal and its derivative keep the same
+    bandwidth when they are combined (ω and ω̇ in the rigid-body relation).
+    """
+    n = odd_window(window_s, dt, minimum=5)
+    n = min(n, x.shape[0] - (1 - x.shape[0] % 2))
+    s: Array = savgol_filter(x, n, 3, deriv=0, axis=0, mode="interp")
+    d: Array = savgol_filter(x, n, 3, deriv=1, delta=dt, axis=0, mode="interp")
+    return s, d
+
+
+def angle_between_vectors_deg(a: Array, b: Array) -> Array:
+    """Angle (deg) between vectors ``a`` and ``b`` (..., 3), robust near 0 and 180°."""
+    c = np.linalg.norm(np.cross(a, b), axis=-1)
+    d = np.sum(a * b, axis=-1)
+    out: Array = np.degrees(np.arctan2(c, d))
+    return out
