@@ -48,8 +48,8 @@ GRAVITY_M_S2 = 9.81
 # Indices into the parameter vector handed to the kernel (numba wants flat arrays).
 P_GYRO_NOISE, P_BIAS_SIGMA, P_SIGMA_Q, P_SIGMA_C, P_ACC_TOL, P_GYR_TOL = range(6)
 P_MAG_NORM_TOL, P_MAG_DIP_TOL, P_USE_CONSTRAINT, P_COMPENSATE, P_USE_MAG = range(6, 11)
-P_LP_B0, P_LP_B1, P_LP_A1, P_USE_LP, P_P0 = range(11, 16)
-N_PARAMS = 16
+P_LP_B0, P_LP_B1, P_LP_A1, P_USE_LP, P_P0, P_SIGMA_H = range(11, 17)
+N_PARAMS = 17
 
 # Calibration vector layout: q_enu_gb(4) s2s_U(4) s2s_L(4) bias_U(3) bias_L(3) r_U(3)
 # r_L(3) elbow_U(3) mag_norm(U, L) dip(U, L)
@@ -91,6 +91,7 @@ class ArmEkfParams:
     use_magnetometer: bool = True
     lowpass_hz: float | None = None
     p0: float = 0.01
+    sigma_heading: float = 0.3
 
     def vector(self, rate_hz: float) -> Array:
         """The flat parameter vector the kernel reads."""
@@ -310,10 +311,12 @@ def _measure(
     calib: Array,
     params: Array,
     k: int,
+    tilt_only: bool,
 ) -> tuple[Array, bool]:
     """TRIAD measurement ``q_GB_seg`` of segment ``k`` (0 upper, 1 lower) from segment-frame
-    f and m, with magnetic gating against that sensor's still-pose field."""
-    use_mag = params[P_USE_MAG] > 0.5
+    f and m, with magnetic gating against that sensor's still-pose field. ``tilt_only``
+    replaces the field by the predicted one, so the measurement carries inclination only."""
+    use_mag = params[P_USE_MAG] > 0.5 and not tilt_only
     mnorm = _norm3(m)
     ref_norm = calib[C_MAG_NORM + k]
     if use_mag and ref_norm > 0.0:
@@ -363,8 +366,8 @@ def ekf_step(
     if aux[A_INIT] < 0.5:
         # Initial state from the first TRIAD solution (thesis App. B had 8 entries for 9 states).
         ident = np.array([1.0, 0.0, 0.0, 0.0])
-        x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, calib, params, 0)
-        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb, calib, params, 1)
+        x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, calib, params, 0, False)
+        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb, calib, params, 1, False)
         p[:, :] = 0.0
         for i in range(8):
             p[i, i] = params[P_P0]
@@ -427,15 +430,25 @@ def ekf_step(
         fn = _norm3(fk)
         if fn < 1.0 or _norm3(_cross(fk, mk)) < 1e-6 * fn * _norm3(mk):
             continue  # free fall or field along gravity: no usable measurement
-        z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], q_enu_gb, calib, params, k)
-        aux[A_MAG_U + k] = 1.0 if used else 0.0
         dev = abs(fn - GRAVITY_M_S2) / params[P_ACC_TOL]
         rate = _norm3(wk) / params[P_GYR_TOL]
-        r = params[P_SIGMA_Q] ** 2 * (1.0 + dev * dev + rate * rate)
+        inflate = 1.0 + dev * dev + rate * rate
+        # Inclination from the accelerometer (fast), heading from the magnetometer (slow:
+        # uncalibrated hard iron and disturbances make it the less reliable direction).
+        z, _ = _measure(fk, mk, x[4 * k : 4 * k + 4], q_enu_gb, calib, params, k, True)
+        r = params[P_SIGMA_Q] ** 2 * inflate
         for i in range(4):
             jac = np.zeros(8)
             jac[4 * k + i] = 1.0
             _scalar_update(x, p, jac, z[i] - x[4 * k + i], r)
+        z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], q_enu_gb, calib, params, k, False)
+        aux[A_MAG_U + k] = 1.0 if used else 0.0
+        if used:
+            r = params[P_SIGMA_H] ** 2 * inflate
+            for i in range(4):
+                jac = np.zeros(8)
+                jac[4 * k + i] = 1.0
+                _scalar_update(x, p, jac, z[i] - x[4 * k + i], r)
 
     # ---- elbow constraint Y_U · Z_L = 0 as a pseudo-measurement
     if params[P_USE_CONSTRAINT] > 0.5:
