@@ -1,0 +1,241 @@
+"""Orchestration: movement → exact arm kinematics → ideal IMU readings → sensor model.
+
+``simulate(cfg)`` gives a whole session at once; ``ArmSimulator(cfg).advance(t_end)``
+gives it piece by piece for the live demo (unbounded if the movement is). Both run the
+same block generator, so they give exactly the same samples.
+
+Physics (exact, no finite differences), for a sensor with orientation R = R(q_GB_sensor)
+at point p (the elbow or the wrist):
+gyroscope = the sensor frame's body rate in sensor axes; accelerometer
+= Rᵀ (p̈ − g_GB) with g_GB = (0, 0, −g); magnetometer = R(q_ENU_sensor)ᵀ B_ENU.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
+from threedarm_gui.sim.arm import ArmMotion, Factor, arm_motion, mirror_axis, mirror_quat
+from threedarm_gui.sim.config import SimConfig
+from threedarm_gui.sim.movements import MOVEMENT_STREAM, build_trajectory, shoulder_angles
+from threedarm_gui.sim.sensor_model import (
+    BLOCK,
+    Block,
+    IdealReadings,
+    SensorChannel,
+    seed_rng,
+)
+from threedarm_gui.sim.truth import TruthTrack
+
+Array = NDArray[np.float64]
+SENSORS: tuple[str, str] = (UPPER, LOWER)
+TRUTH_CHUNK = 65536  # truth samples evaluated at once (bounds temporary memory)
+
+
+@dataclass
+class SimResult:
+    """A simulated session: measured ``streams`` per sensor name, the ``truth`` on its
+    time base (None if not asked for), the ``config`` and the session ``duration_s``."""
+
+    config: SimConfig
+    streams: dict[str, SensorStream]
+    truth: TruthTrack | None
+    duration_s: float
+
+
+def _mirror(factors: tuple[Factor, ...], left: bool) -> tuple[Factor, ...]:
+    if not left:
+        return factors
+    return tuple(Factor(mirror_axis(f.axis), f.angle) for f in factors)
+
+
+class _Pending:
+    """Samples generated but not yet handed out, for one sensor."""
+
+    def __init__(self) -> None:
+        self.blocks: list[Block] = []
+        self.true_until = -math.inf  # true time of the last sample generated so far
+
+    def take_until(self, t_end: float) -> Block:
+        if not self.blocks:
+            e = np.empty(0)
+            return Block(
+                e, np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)), np.empty(0, np.int64)
+            )
+        b = self.blocks[0] if len(self.blocks) == 1 else _concat(self.blocks)
+        i = int(np.searchsorted(b.t, t_end, side="right"))
+        out = Block(b.t[:i], b.acc[:i], b.gyr[:i], b.mag[:i], b.seq[:i])
+        rest = Block(b.t[i:], b.acc[i:], b.gyr[i:], b.mag[i:], b.seq[i:])
+        self.blocks = [rest] if len(rest.t) else []
+        return out
+
+
+def _concat(blocks: list[Block]) -> Block:
+    return Block(
+        np.concatenate([b.t for b in blocks]),
+        np.concatenate([b.acc for b in blocks]),
+        np.concatenate([b.gyr for b in blocks]),
+        np.concatenate([b.mag for b in blocks]),
+        np.concatenate([b.seq for b in blocks]),
+    )
+
+
+class ArmSimulator:
+    """Incremental simulation of ``cfg``: call ``advance(t_end_s)`` repeatedly.
+
+    Each call returns the samples of both sensors with session-clock timestamps
+    ``t ≤ t_end_s`` not returned before, in time order (upper before lower on ties).
+    ``cfg.duration_s`` is ignored here: the movement goes on as long as asked (scripted
+    movements rest in the still pose after their end).
+    """
+
+    def __init__(self, cfg: SimConfig) -> None:
+        self.config = cfg
+        self.trajectory = build_trajectory(cfg.movement, seed_rng(cfg.seed, MOVEMENT_STREAM))
+        left = cfg.side == "left"
+        self._left = left
+        self._shoulder = _mirror(self.trajectory.shoulder, left)
+        self._elbow = _mirror(self.trajectory.elbow, left)
+        self._q_enu_gb = np.asarray(cfg.q_enu_gb)
+        self._mount = {UPPER: np.asarray(cfg.mounting.upper), LOWER: np.asarray(cfg.mounting.lower)}
+        self._b_enu = np.asarray(cfg.earth_field_enu_ut, dtype=np.float64)
+        self._g_gb = np.array([0.0, 0.0, -cfg.gravity_ms2])
+        self.channels = [
+            SensorChannel(
+                name,
+                i,
+                cfg.sensors,
+                cfg.rate_hz,
+                cfg.seed,
+                functools.partial(self.ideal, name),
+            )
+            for i, name in enumerate(SENSORS)
+        ]
+        self._pending = {name: _Pending() for name in SENSORS}
+
+    @property
+    def duration_s(self) -> float:
+        """Session length of a batch run of this config."""
+        return self.config.effective_duration_s(self.trajectory.script_end_s)
+
+    def motion(self, t: ArrayLike) -> ArmMotion:
+        """Exact arm kinematics at times ``t`` (N,) s (mirrored for a left arm)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        c = self.config
+        return arm_motion(self._shoulder, self._elbow, tt, c.upper_length_m, c.lower_length_m)
+
+    def ideal(self, sensor: str, t: Array) -> IdealReadings:
+        """Noise-free readings of ``sensor`` at true times ``t`` (N,) s."""
+        m = self.motion(t)
+        seg, acc_gb = (m.upper, m.elbow_acc) if sensor == UPPER else (m.lower, m.wrist_acc)
+        mount = self._mount[sensor]
+        q_gb_s = qt.multiply(seg.q, mount)
+        gyr = qt.rotate(qt.conjugate(mount), seg.omega)
+        acc = qt.rotate(qt.conjugate(q_gb_s), acc_gb - self._g_gb)
+        q_enu_s = qt.multiply(self._q_enu_gb, q_gb_s)
+        mag = qt.rotate(qt.conjugate(q_enu_s), self._b_enu)
+        return IdealReadings(acc, gyr, mag, q_enu_s)
+
+    def truth_at(self, t: ArrayLike) -> TruthTrack:
+        """Exact truth at arbitrary times ``t`` (N,) s (not interpolated)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        m = self.motion(tt)
+        q_su = qt.multiply(m.upper.q, self._mount[UPPER])
+        q_sl = qt.multiply(m.lower.q, self._mount[LOWER])
+        drive = np.stack([f(tt)[0] for f in self.trajectory.drive], axis=-1)
+        q_right = mirror_quat(m.upper.q) if self._left else m.upper.q
+        shoulder = np.degrees(shoulder_angles(q_right, drive))
+        ef = np.degrees(self.trajectory.elbow[0].angle(tt)[0])
+        pr = np.degrees(self.trajectory.elbow[1].angle(tt)[0])
+        return TruthTrack(
+            t=tt,
+            elbow=m.elbow,
+            wrist=m.wrist,
+            q_upper_gb=m.upper.q,
+            q_lower_gb=m.lower.q,
+            q_upper_sensor_gb=q_su,
+            q_lower_sensor_gb=q_sl,
+            elbow_flexion_deg=ef,
+            pronation_deg=pr,
+            phase=self.trajectory.phase_at(tt),
+            q_upper_sensor_enu=qt.multiply(self._q_enu_gb, q_su),
+            q_lower_sensor_enu=qt.multiply(self._q_enu_gb, q_sl),
+            shoulder_deg=shoulder,
+        )
+
+    def truth_grid(self, t_start_s: float, t_end_s: float) -> TruthTrack:
+        """Exact truth on the grid k / truth_rate within [t_start_s, t_end_s]."""
+        rate = self.config.truth_rate_hz or self.config.rate_hz
+        k0 = math.ceil(t_start_s * rate - 1e-9)
+        k1 = math.floor(t_end_s * rate + 1e-9)
+        ks = np.arange(k0, k1 + 1)
+        parts = [
+            self.truth_at(ks[i : i + TRUTH_CHUNK] / rate) for i in range(0, len(ks), TRUTH_CHUNK)
+        ]
+        if not parts:
+            return self.truth_at(np.empty(0))
+        return parts[0] if len(parts) == 1 else TruthTrack.concatenate(parts)
+
+    def advance_streams(self, t_end_s: float) -> dict[str, SensorStream]:
+        """Samples up to ``t_end_s`` not given before, as one ``SensorStream`` per sensor
+        (with an ``extra["seq"]`` sample counter)."""
+        out: dict[str, SensorStream] = {}
+        rate = self.config.rate_hz
+        for ch in self.channels:
+            pend = self._pending[ch.name]
+            # Reported times are at most 0.45 periods before the true ones.
+            while pend.true_until <= t_end_s + 0.5 / rate:
+                blk = ch.generate()
+                last = np.array([ch.next_block * BLOCK - 1], dtype=np.int64)
+                pend.true_until = float(ch.true_times(last)[0])
+                if len(blk.t):
+                    pend.blocks.append(blk)
+            b = pend.take_until(t_end_s)
+            out[ch.name] = SensorStream(
+                b.t, b.acc, b.gyr, b.mag, extra={"seq": b.seq.astype(np.float64)}
+            )
+        return out
+
+    def advance(self, t_end_s: float) -> list[ImuSample]:
+        """Samples of both sensors up to ``t_end_s`` not given before, in time order."""
+        streams = self.advance_streams(t_end_s)
+        return merge_samples(streams)
+
+
+def merge_samples(streams: dict[str, SensorStream]) -> list[ImuSample]:
+    """``ImuSample`` s of all streams in time order (stream order breaks ties)."""
+    names = list(streams)
+    t = np.concatenate([streams[n].t for n in names]) if names else np.empty(0)
+    which = np.concatenate([np.full(len(streams[n]), i) for i, n in enumerate(names)])
+    row = np.concatenate([np.arange(len(streams[n])) for n in names])
+    order = np.lexsort((which, t))
+    out: list[ImuSample] = []
+    for j in order:
+        s = streams[names[int(which[j])]]
+        i = int(row[j])
+        out.append(
+            ImuSample(
+                float(s.t[i]),
+                names[int(which[j])],
+                (float(s.acc[i, 0]), float(s.acc[i, 1]), float(s.acc[i, 2])),
+                (float(s.gyr[i, 0]), float(s.gyr[i, 1]), float(s.gyr[i, 2])),
+                (float(s.mag[i, 0]), float(s.mag[i, 1]), float(s.mag[i, 2])),
+                {k: float(v[i]) for k, v in s.extra.items()},
+            )
+        )
+    return out
+
+
+def simulate(cfg: SimConfig, with_truth: bool = True) -> SimResult:
+    """The whole session of ``cfg``: samples with 0 ≤ t ≤ duration, and the truth grid."""
+    sim = ArmSimulator(cfg)
+    dur = sim.duration_s
+    streams = sim.advance_streams(dur)
+    truth = sim.truth_grid(0.0, dur) if with_truth else None
+    return SimResult(cfg, streams, truth, dur)
