@@ -1,0 +1,365 @@
+"""Read and validate a raw session ``NAME.csv`` (+ ``NAME.json``) — session-format.md.
+
+One compiled pass (``csv_parse.parse_rows``) parses the whole file; line numbers are
+worked out only when something is wrong. What happens with each kind of problem:
+
+Refused (``SessionFormatError``, a ``ValueError`` whose ``str()`` is
+``NAME.csv:LINE: reason``):
+
+* an empty file, a header that does not start ``t,sensor,ax,ay,az,gx,gy,gz,mx,my,mz``
+  (the message names the first missing or renamed column), duplicate header names;
+* a row with another number of fields than the header (except a truncated last line);
+* a core field (``t`` or a sensor value) that is not a number (except in a truncated
+  last line): ``NAME.csv:123: column gz: 'abc' is not a number``;
+* a sensor name that is neither ``upper``/``lower``, a registered extension
+  (``sensor_names``) nor declared in the sidecar's ``sensors``; the message lists them;
+* ``t`` going backwards within a sensor (both lines are named);
+* a file with no data rows; an invalid sidecar (see ``sidecar``).
+
+Read, with a warning in ``Session.warnings`` and a count in ``Session.skipped``:
+
+* rows whose ``t`` or sensor values are NaN, ±inf or empty: skipped;
+* rows that repeat the previous ``t`` of their sensor (a re-sent packet): skipped;
+* a last line without its newline that is incomplete (too few fields, a cut number or
+  name) — a crashed recording: dropped, all complete rows kept. An unterminated last
+  line that is complete is kept, except when the sidecar says the recording is still in
+  progress (then it may be cut inside a number and is dropped);
+* blank lines: skipped; extra-column values that are not numbers: read as NaN (an extra
+  column that holds no number at all is left out of ``extra``);
+* a sidecar still marked ``"recording": true`` without ``"complete": true``;
+* extension sensor names; a sensor that the sidecar declares but that has no rows;
+* unit checks (``unit_checks``): accelerometer in g, gyroscope in °/s, magnetometer in
+  gauss/mT/nT/mG, saturated channels.
+
+``strict=True`` refuses instead of warning: every one of the warnings above raises.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from threedarm_gui.core.samples import KNOWN_SENSORS, SensorStream
+from threedarm_gui.storage import csv_parse
+from threedarm_gui.storage.errors import SessionFormatError
+from threedarm_gui.storage.sensor_names import extension_sensors
+from threedarm_gui.storage.sidecar import read_sidecar
+from threedarm_gui.storage.unit_checks import check_units
+
+#: The eleven columns every session file starts with, in this order.
+CORE_COLUMNS: tuple[str, ...] = (
+    "t",
+    "sensor",
+    "ax",
+    "ay",
+    "az",
+    "gx",
+    "gy",
+    "gz",
+    "mx",
+    "my",
+    "mz",
+)
+#: Fields 0 and 2..10 are the core numbers (t and the nine sensor values).
+_N_CORE = len(CORE_COLUMNS) - 1
+
+
+@dataclass(slots=True)
+class SkippedRows:
+    """Rows of the file that were not read into streams, by reason."""
+
+    nonfinite: int = 0  #: NaN, ±inf or empty t or sensor value
+    duplicate_t: int = 0  #: repeated the previous t of their sensor
+    truncated: int = 0  #: an incomplete last line (0 or 1)
+    blank: int = 0  #: empty lines
+
+    @property
+    def total(self) -> int:
+        """All skipped rows (blank lines included)."""
+        return self.nonfinite + self.duplicate_t + self.truncated + self.blank
+
+
+@dataclass(slots=True)
+class Session:
+    """A loaded session: ``streams`` by sensor name, sidecar ``meta`` ({} when absent).
+
+    Each ``SensorStream`` has ``t`` (N,) s strictly increasing, ``acc`` (N, 3) m/s²,
+    ``gyr`` (N, 3) rad/s, ``mag`` (N, 3) µT and ``extra`` with the extra columns (N,).
+    ``columns`` is the file's header; ``warnings`` what was accepted but suspicious.
+    """
+
+    path: Path
+    streams: dict[str, SensorStream]
+    meta: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    skipped: SkippedRows = field(default_factory=SkippedRows)
+    columns: tuple[str, ...] = CORE_COLUMNS
+
+    @property
+    def extra_columns(self) -> tuple[str, ...]:
+        """Names of the columns after the eleven core ones."""
+        return self.columns[len(CORE_COLUMNS) :]
+
+    def stream(self, sensor: str) -> SensorStream:
+        """The stream of ``sensor``; ``SessionFormatError`` naming those present if none."""
+        if sensor not in self.streams:
+            present = ", ".join(self.streams) or "none"
+            raise SessionFormatError(
+                self.path, None, f"no rows for sensor {sensor!r} (sensors present: {present})"
+            )
+        return self.streams[sensor]
+
+
+class _Problems:
+    """Collects warnings, or raises at the first one in strict mode."""
+
+    def __init__(self, path: Path, strict: bool) -> None:
+        self.path = path
+        self.strict = strict
+        self.warnings: list[str] = []
+
+    def warn(self, line: int | None, reason: str) -> None:
+        if self.strict:
+            raise SessionFormatError(self.path, line, reason + " (strict mode)")
+        where = self.path.name if line is None else f"{self.path.name}:{line}"
+        self.warnings.append(f"{where}: {reason}")
+
+
+def _line_of(buf: NDArray[np.uint8], offset: int) -> int:
+    """1-based line number of the line containing byte ``offset``."""
+    return int(csv_parse.count_newlines(buf[:offset])) + 1
+
+
+def _parse_header(path: Path, data: bytes) -> tuple[tuple[str, ...], int]:
+    """The header's column names and the byte offset of the first data line."""
+    end = data.find(b"\n")
+    header_end = len(data) if end < 0 else end
+    raw = data[:header_end]
+    if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark from spreadsheet tools
+        raw = raw[3:]
+    try:
+        text = raw.decode("utf-8").rstrip("\r")
+    except UnicodeDecodeError:
+        raise SessionFormatError(path, 1, "the header is not UTF-8 text") from None
+    names = tuple(c.strip() for c in text.split(","))
+    expected = ",".join(CORE_COLUMNS)
+    for i, want in enumerate(CORE_COLUMNS):
+        if i >= len(names):
+            missing = ",".join(CORE_COLUMNS[i:])
+            raise SessionFormatError(
+                path, 1, f"header has {len(names)} columns, missing {missing} (need {expected})"
+            )
+        if names[i] != want:
+            if i == 0 and not names[0].isidentifier():
+                reason = f"no header line (found {text[:40]!r}; need {expected})"
+            else:
+                reason = f"header column {i + 1} is {names[i]!r}, expected {want!r}"
+                reason += f" (header must start {expected})"
+            raise SessionFormatError(path, 1, reason)
+    seen: set[str] = set()
+    for name in names:
+        if not name:
+            raise SessionFormatError(path, 1, "header has an empty column name")
+        if name in seen:
+            raise SessionFormatError(path, 1, f"header names column {name!r} twice")
+        seen.add(name)
+    return names, (header_end + 1 if end >= 0 else len(data))
+
+
+def _names_table(names: list[str]) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
+    encoded = [n.encode("utf-8") for n in names]
+    blob = np.frombuffer(b"".join(encoded), dtype=np.uint8).copy()
+    offsets = np.cumsum([0, *(len(e) for e in encoded)], dtype=np.int64)
+    return blob, offsets
+
+
+def _field_text(data: bytes, start: int) -> str:
+    """The text of the field starting at byte ``start`` (for messages)."""
+    end = start
+    while end < len(data) and data[end] not in b",\n":
+        end += 1
+    return data[start:end].decode("utf-8", "replace").strip()
+
+
+def _reparse_exact(data: bytes, start: int, n_fields: int, row_vals: NDArray[np.float64]) -> bool:
+    """Re-parse the numbers of one row with Python's exact ``float``; False if non-finite."""
+    end = data.find(b"\n", start)
+    fields = data[start : len(data) if end < 0 else end].split(b",")
+    finite = True
+    for f in range(n_fields):
+        if f == 1:
+            continue
+        col = 0 if f == 0 else f - 1
+        try:
+            v = float(fields[f])
+        except ValueError:
+            v = float("nan")  # only extra columns can get here: the fast pass checked core
+        row_vals[col] = v
+        if f <= _N_CORE and not np.isfinite(v):
+            finite = False
+    return finite
+
+
+def read_session(
+    path: str | os.PathLike[str], *, strict: bool = False, unit_checks: bool = True
+) -> Session:
+    """Read, validate and split by sensor the session file ``path`` (see module doc).
+
+    ``strict``: refuse anything suspicious instead of warning. ``unit_checks``: run the
+    plausibility checks of units and saturation (on by default; cheap).
+    """
+    path = Path(path)
+    problems = _Problems(path, strict)
+    meta_warnings: list[str] = []
+    meta = read_sidecar(path, meta_warnings)
+    for w in meta_warnings:
+        problems.warn(None, w.split(": ", 1)[-1])
+    in_progress = bool(meta.get("recording")) and not meta.get("complete")
+    if in_progress:
+        problems.warn(
+            None,
+            "the sidecar says the recording is still in progress (crashed, or still "
+            "recording?); recover_session() repairs a crashed one",
+        )
+    data = path.read_bytes()
+    if not data.strip():
+        raise SessionFormatError(path, None, "file is empty (no header line)")
+    columns, pos = _parse_header(path, data)
+    n_fields = len(columns)
+    buf = np.frombuffer(data, dtype=np.uint8)
+    capacity = int(csv_parse.count_newlines(buf[pos:])) + 1
+
+    declared = [s for s in meta.get("sensors", []) if s not in KNOWN_SENSORS]
+    names = list(KNOWN_SENSORS) + declared
+    vals = np.empty((capacity, n_fields - 1), dtype=np.float64)
+    codes = np.empty(capacity, dtype=np.int16)
+    starts = np.empty(capacity, dtype=np.int64)
+    flags = np.empty(capacity, dtype=np.uint8)
+    skipped = SkippedRows()
+    row = 0
+    while True:
+        blob, offsets = _names_table(names)
+        status, pos, row, blank, ls, detail, fs = csv_parse.parse_rows(
+            buf, pos, row, _N_CORE, blob, offsets, vals, codes, starts, flags
+        )
+        skipped.blank += blank
+        if status == csv_parse.DONE:
+            break
+        last_unterminated = data.find(b"\n", ls) < 0
+        line = _line_of(buf, ls)
+        if status == csv_parse.UNKNOWN_SENSOR:
+            name = _field_text(data, fs)
+            if name in extension_sensors() and not last_unterminated:
+                problems.warn(line, f"extension sensor {name!r}: tools may ignore its rows")
+                names.append(name)
+                pos = ls
+                continue
+            reason = f"unknown sensor {name!r} (known: {', '.join(KNOWN_SENSORS)}"
+            reason += f"; extensions: {', '.join(extension_sensors())})"
+        elif status == csv_parse.NOT_A_NUMBER:
+            reason = f"column {columns[detail]}: {_field_text(data, fs)!r} is not a number"
+        else:
+            reason = f"{detail} fields, the header has {n_fields}"
+        if last_unterminated and not (status == csv_parse.FIELD_COUNT and detail > n_fields):
+            problems.warn(line, f"truncated last line dropped ({reason})")
+            skipped.truncated = 1
+            break
+        raise SessionFormatError(path, line, reason)
+
+    if (
+        in_progress
+        and row > 0
+        and not data.endswith(b"\n")
+        and starts[row - 1] == _last_line_start(data)
+    ):
+        problems.warn(_line_of(buf, int(starts[row - 1])), "unterminated last line dropped")
+        skipped.truncated = 1
+        row -= 1
+    if row == 0:
+        raise SessionFormatError(path, 2, "no data rows (only a header)")
+    vals = vals[:row]
+    codes = codes[:row]
+    starts = starts[:row]
+    flags = flags[:row]
+
+    for r in np.flatnonzero(flags & csv_parse.FLAG_INEXACT):
+        if not _reparse_exact(data, int(starts[r]), n_fields, vals[r]):
+            flags[r] |= csv_parse.FLAG_NONFINITE
+    keep = (flags & csv_parse.FLAG_NONFINITE) == 0
+    skipped.nonfinite = int(row - np.count_nonzero(keep))
+    if skipped.nonfinite:
+        first = _line_of(buf, int(starts[np.argmin(keep)]))
+        problems.warn(
+            first, f"skipped {skipped.nonfinite} rows with NaN, inf or empty values (first here)"
+        )
+    n_extra_bad = int(np.count_nonzero(flags & csv_parse.FLAG_EXTRA_BAD))
+    if n_extra_bad:
+        first = _line_of(buf, int(starts[np.argmax(flags & csv_parse.FLAG_EXTRA_BAD)]))
+        problems.warn(
+            first, f"{n_extra_bad} rows have extra-column values that are not numbers (NaN)"
+        )
+
+    extra_names = columns[len(CORE_COLUMNS) :]
+    streams: dict[str, SensorStream] = {}
+    for k, name in enumerate(names):
+        idx = np.flatnonzero((codes == k) & keep)
+        if idx.size == 0:
+            if name in meta.get("sensors", []):
+                problems.warn(None, f"sensor {name!r} is declared in the sidecar but has no rows")
+            continue
+        block = vals[idx]
+        t = block[:, 0].copy()
+        dt = np.diff(t)
+        back = np.flatnonzero(dt < 0.0)
+        if back.size:
+            i = int(back[0])
+            raise SessionFormatError(
+                path,
+                _line_of(buf, int(starts[idx[i + 1]])),
+                f"t goes back from {t[i]:.6f} to {t[i + 1]:.6f} for sensor {name!r} "
+                f"(after line {_line_of(buf, int(starts[idx[i]]))})",
+            )
+        dup = np.flatnonzero(dt == 0.0)
+        if dup.size:
+            skipped.duplicate_t += int(dup.size)
+            problems.warn(
+                _line_of(buf, int(starts[idx[dup[0] + 1]])),
+                f"sensor {name!r}: skipped {dup.size} rows repeating the previous t (first here)",
+            )
+            unique = np.concatenate(([True], dt != 0.0))
+            block = block[unique]
+            t = t[unique]
+        extra = {}
+        for j, col in enumerate(extra_names):
+            values = block[:, len(CORE_COLUMNS) - 1 + j].copy()
+            if not np.all(np.isnan(values)):
+                extra[col] = values
+        stream = SensorStream(
+            t=t,
+            acc=np.ascontiguousarray(block[:, 1:4]),
+            gyr=np.ascontiguousarray(block[:, 4:7]),
+            mag=np.ascontiguousarray(block[:, 7:10]),
+            extra=extra,
+        )
+        if unit_checks:
+            for w in check_units(name, stream):
+                problems.warn(None, w)
+        streams[name] = stream
+    return Session(
+        path=path,
+        streams=streams,
+        meta=meta,
+        warnings=problems.warnings,
+        skipped=skipped,
+        columns=columns,
+    )
+
+
+def _last_line_start(data: bytes) -> int:
+    """Byte offset where the last line of ``data`` starts."""
+    return data.rfind(b"\n") + 1
