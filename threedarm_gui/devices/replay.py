@@ -58,7 +58,7 @@ class ReplayPlayer:
         self.loop_at_end = loop_at_end
         self.t_start = min(float(s.t[0]) for s in streams.values() if len(s))
         self.t_end = max(float(s.t[-1]) for s in streams.values() if len(s))
-        self._position = self.t_start - 1e-9
+        self._position = self.t_start
         self._paused = False
         self._t0_wall: float | None = None
         self._pos_at_t0 = self._position

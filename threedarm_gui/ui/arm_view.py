@@ -162,6 +162,12 @@ class ArmView(gl.GLViewWidget):  # type: ignore[misc]
         elevation, azimuth = PRESETS[name]
         if name == "side" and self._side == "left":
             azimuth = -90.0
-        self.opts["center"] = QVector3D(0.0, -0.1 if self._side == "right" else 0.1, -0.35)
-        self.setCameraPosition(distance=2.2, elevation=elevation, azimuth=azimuth)
+        medial = -0.1 if self._side == "right" else 0.1  # centre between arm and torso
+        if name == "top":  # the arm's reach around the shoulder, seen from above
+            self.opts["center"] = QVector3D(-0.15, medial, 0.0)
+            distance = 2.6
+        else:
+            self.opts["center"] = QVector3D(0.0, medial, -0.35)
+            distance = 2.2
+        self.setCameraPosition(distance=distance, elevation=elevation, azimuth=azimuth)
         self.update()

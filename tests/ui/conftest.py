@@ -1,0 +1,55 @@
+"""GUI test fixtures: settings and standard paths kept off the user's, GL context sharing on,
+GL tests skipped (at test time, once pytest-xvfb has started Xvfb) when no GL is available."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from PySide6.QtCore import QCoreApplication, QSettings, QStandardPaths, Qt
+
+# Must happen before pytest-qt creates the QApplication: without it a second GL view in
+# the process draws nothing (pyqtgraph issues #1822, #2008).
+QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
+QCoreApplication.setOrganizationName("3DArm-tests")
+QCoreApplication.setApplicationName("threedarm-gui-tests")
+
+
+@pytest.fixture(autouse=True)
+def temp_settings(tmp_path: Path) -> Iterator[Path]:
+    """Every test gets empty QSettings and test-mode standard paths."""
+    folder = tmp_path / "settings"
+    folder.mkdir()
+    QStandardPaths.setTestModeEnabled(True)
+    QSettings.setDefaultFormat(QSettings.Format.IniFormat)
+    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(folder))
+    QSettings().clear()
+    yield folder
+    QSettings().clear()
+
+
+@pytest.fixture
+def gl_ok(qapp: object) -> None:
+    """Skip unless Qt runs on a real (X) platform that can create an OpenGL context."""
+    from PySide6.QtGui import QGuiApplication, QOffscreenSurface, QOpenGLContext
+
+    platform = QGuiApplication.platformName()
+    if platform in ("offscreen", "minimal"):
+        pytest.skip(f"Qt platform {platform!r} cannot create an OpenGL context (run under Xvfb)")
+    ctx = QOpenGLContext()
+    surface = QOffscreenSurface()
+    surface.create()
+    if not ctx.create() or not ctx.makeCurrent(surface):
+        pytest.skip("no OpenGL context available on this display")
+    ctx.doneCurrent()
+
+
+@pytest.fixture
+def screens_dir(tmp_path: Path) -> Path:
+    """Where GL screenshots go (``THREEDARM_SCREENS`` to keep them, else a temp folder)."""
+    import os
+
+    d = Path(os.environ.get("THREEDARM_SCREENS", tmp_path / "screens"))
+    d.mkdir(parents=True, exist_ok=True)
+    return d
