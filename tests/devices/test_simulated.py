@@ -4,6 +4,7 @@ status counters; with a stand-in simulator (plumbing) and with the real one."""
 from __future__ import annotations
 
 import asyncio
+import itertools
 
 import pytest
 
@@ -62,7 +63,7 @@ def test_pump_delivers_every_sample_in_time_order_to_its_own_sink() -> None:
     for name in ("upper", "lower"):
         ts = [s.t for s in got[name]]
         assert len(ts) == 251  # t = 0.00 … 2.50 at 100 Hz
-        assert all(b > a for a, b in zip(ts, ts[1:], strict=False))
+        assert all(b > a for a, b in itertools.pairwise(ts))
         assert all(s.sensor == name for s in got[name])
     st = arm.sources["upper"].status()
     assert st.state == DeviceState.STREAMING
@@ -96,7 +97,7 @@ def test_act_switches_scenario_at_the_current_session_time() -> None:
     assert [m.movement for m in made] == ["free", "swing"]
     assert made[1].params == {"amplitude_deg": 30.0}
     ts = [s.t for s in got["upper"]]
-    assert all(b > a for a, b in zip(ts, ts[1:], strict=False)), "time must stay monotonic"
+    assert all(b > a for a, b in itertools.pairwise(ts)), "time must stay monotonic"
     assert ts[-1] == pytest.approx(2.0)
     with pytest.raises(ValueError, match="unknown movement"):
         arm.act("juggling")

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.ui.fusion_worker import POSE_COLUMNS, FusionWorker, SampleQueue
 
