@@ -170,6 +170,11 @@ class Scaled(AngleFn):
 
     def __call__(self, t: Array) -> AngleTriple:
         w, dw, ddw = self.weight(t)
+        if not (np.any(w) or np.any(dw) or np.any(ddw)):
+            # Faded out over this whole chunk: skip evaluating ``fn`` (a large saving for
+            # long free-movement sessions whose sway is off after the first seconds).
+            z = np.zeros_like(w)
+            return z, z.copy(), z.copy()
         f, df, ddf = self.fn(t)
         return w * f, dw * f + w * df, ddw * f + 2.0 * dw * df + w * ddf
 

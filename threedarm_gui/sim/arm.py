@@ -121,19 +121,25 @@ def arm_motion(
     t: Array,
     upper_length_m: float,
     lower_length_m: float,
+    with_lower: bool = True,
 ) -> ArmMotion:
     """Evaluate the arm chains at times ``t`` (N,) s.
 
     ``shoulder``: factors from GB to the upper-arm frame; ``elbow``: factors from the upper
     arm to the forearm frame (flexion about y, then pronation about z). Axes must already
-    be mirrored for a left arm.
+    be mirrored for a left arm. ``with_lower=False`` skips the forearm (its fields are
+    then NaN), for the upper sensor alone.
     """
     upper = append_factors(rest(len(t)), shoulder, t)
-    lower = append_factors(upper, elbow, t)
     r_u = np.array([0.0, 0.0, -upper_length_m])
     r_l = np.array([0.0, 0.0, -lower_length_m])
     elbow_pos = qt.rotate(upper.q, r_u)
-    wrist_pos = elbow_pos + qt.rotate(lower.q, r_l)
     elbow_acc = point_acceleration(upper, r_u)
+    if not with_lower:
+        nan3 = np.full_like(elbow_pos, np.nan)
+        nan_seg = SegmentMotion(np.full_like(upper.q, np.nan), nan3, nan3.copy())
+        return ArmMotion(upper, nan_seg, elbow_pos, nan3.copy(), elbow_acc, nan3.copy())
+    lower = append_factors(upper, elbow, t)
+    wrist_pos = elbow_pos + qt.rotate(lower.q, r_l)
     wrist_acc = elbow_acc + point_acceleration(lower, r_l)
     return ArmMotion(upper, lower, elbow_pos, wrist_pos, elbow_acc, wrist_acc)

@@ -124,15 +124,17 @@ class ArmSimulator:
         """Session length of a batch run of this config."""
         return self.config.effective_duration_s(self.trajectory.script_end_s)
 
-    def motion(self, t: ArrayLike) -> ArmMotion:
+    def motion(self, t: ArrayLike, with_lower: bool = True) -> ArmMotion:
         """Exact arm kinematics at times ``t`` (N,) s (mirrored for a left arm)."""
         tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
         c = self.config
-        return arm_motion(self._shoulder, self._elbow, tt, c.upper_length_m, c.lower_length_m)
+        return arm_motion(
+            self._shoulder, self._elbow, tt, c.upper_length_m, c.lower_length_m, with_lower
+        )
 
     def ideal(self, sensor: str, t: Array) -> IdealReadings:
         """Noise-free readings of ``sensor`` at true times ``t`` (N,) s."""
-        m = self.motion(t)
+        m = self.motion(t, with_lower=sensor != UPPER)
         seg, acc_gb = (m.upper, m.elbow_acc) if sensor == UPPER else (m.lower, m.wrist_acc)
         mount = self._mount[sensor]
         q_gb_s = qt.multiply(seg.q, mount)
