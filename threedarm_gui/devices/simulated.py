@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import time
 from collections import deque
@@ -77,29 +78,37 @@ class SimSettings:
     lower_length_m: float = 0.35
     side: str = "right"
     seed: int = 0
-    duration_s: float = 24 * 3600.0  # free movement is unbounded; the simulator wants a length
 
 
 SimulatorFactory = Callable[[SimSettings, Scenario], Simulator]
 
 
 def default_simulator_factory(settings: SimSettings, scenario: Scenario) -> Simulator:
-    """Build ``threedarm_gui.sim.ArmSimulator`` for a scenario (imported lazily)."""
+    """Build ``threedarm_gui.sim.ArmSimulator`` for a scenario (imported lazily).
+
+    ``scenario.params`` are sorted by name: ``SwingParams`` fields (``amplitude_deg``,
+    ``plane_tilt_deg``, ``elbow_bent_deg``, ``still_sway_deg``…) go to the swing,
+    ``MovementSpec`` fields (``still_s``, ``sway_deg``, ``free_after``, ``free_speed``) to
+    the movement, anything else (``mounting``, ``sensors``, ``heading_deg``…) to ``SimConfig``.
+    """
     from threedarm_gui import sim  # lazy: the app starts even if the simulator fails to import
 
-    kwargs: dict[str, Any] = {
-        "movement": scenario.movement,
-        "rate_hz": settings.rate_hz,
-        "upper_length_m": settings.upper_length_m,
-        "lower_length_m": settings.lower_length_m,
-        "side": settings.side,
-        "seed": settings.seed,
-    }
-    if scenario.movement in ("free", "flexpron"):
-        kwargs["duration_s"] = settings.duration_s
-    kwargs.update(scenario.params)
-    cfg = sim.SimConfig(**kwargs)
-    return sim.ArmSimulator(cfg)  # type: ignore[no-any-return]
+    swing_keys = {f.name for f in dataclasses.fields(sim.SwingParams)}
+    spec_keys = {f.name for f in dataclasses.fields(sim.MovementSpec)} - {"kind", "swing"}
+    swing = {k: v for k, v in scenario.params.items() if k in swing_keys}
+    spec = {k: v for k, v in scenario.params.items() if k in spec_keys}
+    rest = {k: v for k, v in scenario.params.items() if k not in swing_keys | spec_keys}
+    movement = sim.MovementSpec(kind=scenario.movement, swing=sim.SwingParams(**swing), **spec)
+    cfg = sim.SimConfig(
+        movement=movement,
+        rate_hz=settings.rate_hz,
+        upper_length_m=settings.upper_length_m,
+        lower_length_m=settings.lower_length_m,
+        side=settings.side,
+        seed=settings.seed,
+        **rest,
+    )
+    return sim.ArmSimulator(cfg)
 
 
 class SimulatedArm:

@@ -98,13 +98,15 @@ def _install_excepthook(window: object) -> None:
     sys.excepthook = hook
 
 
-async def run_demo_recording(window: object, folder: Path, duration_s: float,
-                             timeout_s: float) -> Path:  # fmt: skip
+async def run_demo_recording(
+    window: object, folder: Path, duration_s: float, timeout_s: float, subject: str = "DEMO"
+) -> Path:
     """Connect simulated sensors, wait for the still-pose calibration, record, save."""
     from threedarm_gui.ui.main_window import MainWindow
 
     assert isinstance(window, MainWindow)
     window.set_sessions_folder(folder)
+    window.subject_edit.setText(subject)
     loop = asyncio.get_running_loop()
     deadline = loop.time() + timeout_s
     await window.connect_simulated(window.demo_movement)
@@ -116,8 +118,9 @@ async def run_demo_recording(window: object, folder: Path, duration_s: float,
         await asyncio.sleep(0.02)
     tracker = window.live.worker.tracker
     window.calibration = tracker.calibration if tracker is not None else None
-    window.toggle_recording()
     rec = window.live.recorder
+    rec.stop_after_s = duration_s  # exactly S seconds, however bursty the delivery
+    window.toggle_recording()
     if not rec.recording:
         raise RuntimeError("recording did not start: " + "; ".join(window.errors))
     while rec.last_t_s < duration_s:
@@ -152,13 +155,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     window = MainWindow(sim_time_scale=args.time_scale)
     window.demo_movement = args.movement
     _install_excepthook(window)
-    window.show()
+    from PySide6.QtGui import QGuiApplication
+
+    if QGuiApplication.platformName() not in ("offscreen", "minimal"):
+        window.show()  # without a screen there is no GL context: run the app unshown
     code = 0
     with loop:
         if headless:
             try:
                 path = loop.run_until_complete(
-                    run_demo_recording(window, args.record, args.duration, args.timeout)
+                    run_demo_recording(
+                        window, args.record, args.duration, args.timeout, args.subject
+                    )
                 )
                 print(path)
             except Exception as exc:

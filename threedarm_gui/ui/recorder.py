@@ -71,6 +71,8 @@ class Recorder:
         self._t0: float | None = None
         self.counts: Counter[str] = Counter()
         self.last_t_s = 0.0
+        #: When set, samples later than this (s after the first recorded one) are not written.
+        self.stop_after_s: float | None = None
 
     @property
     def recording(self) -> bool:
@@ -107,6 +109,9 @@ class Recorder:
         if self._t0 is None:
             self._t0 = sample.t
         t = sample.t - self._t0
+        if self.stop_after_s is not None and t > self.stop_after_s:
+            self.last_t_s = max(self.last_t_s, t)
+            return
         w.write(ImuSample(t, sample.sensor, sample.acc, sample.gyr, sample.mag, sample.extra))
         self.counts[sample.sensor] += 1
         self.last_t_s = max(self.last_t_s, t)
