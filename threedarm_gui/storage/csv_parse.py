@@ -78,30 +78,42 @@ _INFINITY_W = np.frombuffer(b"infinity", dtype=np.uint8).copy()
 
 
 @jit
-def parse_float(buf: NDArray[np.uint8], s: int, e: int) -> tuple[float, int]:
-    """Parse ``buf[s:e]`` as a decimal number; returns ``(value, status)``.
+def _is_delim(buf: NDArray[np.uint8], i: int) -> bool:
+    return bool(i >= buf.shape[0] or buf[i] == _COMMA or buf[i] == _NL)
 
-    Spaces and tabs around the number are allowed. Status: 0 exact, 1 approximate
+
+@jit
+def _field_end(buf: NDArray[np.uint8], i: int) -> int:
+    while i < buf.shape[0] and buf[i] != _COMMA and buf[i] != _NL:
+        i += 1
+    return i
+
+
+@jit
+def parse_float(buf: NDArray[np.uint8], s: int) -> tuple[float, int, int]:
+    """Parse the field starting at ``buf[s]`` as a decimal number, in one pass.
+
+    Returns ``(value, status, end)`` with ``end`` the index of the delimiter (``,``,
+    ``\n`` or the end of ``buf``) that ends the field. Spaces and tabs around the number
+    (and a ``\r`` before the newline) are allowed. Status: 0 exact, 1 approximate
     (re-parse in Python), 2 empty, 3 not a number, 4 NaN or ±inf (value set).
     """
-    while s < e and (buf[s] == 32 or buf[s] == 9):
+    n = buf.shape[0]
+    while s < n and (buf[s] == 32 or buf[s] == 9):
         s += 1
-    while e > s and (buf[e - 1] == 32 or buf[e - 1] == 9 or buf[e - 1] == _CR):
-        e -= 1
-    if s == e:
-        return np.nan, _EMPTY
     neg = False
-    if buf[s] == 45:  # '-'
+    if s < n and buf[s] == 45:  # '-'
         neg = True
         s += 1
-    elif buf[s] == 43:  # '+'
+    elif s < n and buf[s] == 43:  # '+'
         s += 1
+    s_num = s
     mant = 0
     ndig = 0
     exp10 = 0
     any_digit = False
     lossy = False
-    while s < e and 48 <= buf[s] <= 57:
+    while s < n and 48 <= buf[s] <= 57:
         d = buf[s] - 48
         any_digit = True
         if mant != 0 or d != 0:
@@ -112,9 +124,9 @@ def parse_float(buf: NDArray[np.uint8], s: int, e: int) -> tuple[float, int]:
                 exp10 += 1
                 lossy = lossy or d != 0
         s += 1
-    if s < e and buf[s] == 46:  # '.'
+    if s < n and buf[s] == 46:  # '.'
         s += 1
-        while s < e and 48 <= buf[s] <= 57:
+        while s < n and 48 <= buf[s] <= 57:
             d = buf[s] - 48
             any_digit = True
             if mant != 0 or d != 0:
@@ -128,37 +140,45 @@ def parse_float(buf: NDArray[np.uint8], s: int, e: int) -> tuple[float, int]:
                 exp10 -= 1
             s += 1
     if not any_digit:
-        if _word_is(buf, s, e, _NAN_W):
-            return np.nan, _NONFINITE
-        if _word_is(buf, s, e, _INF_W) or _word_is(buf, s, e, _INFINITY_W):
-            return (-np.inf if neg else np.inf), _NONFINITE
-        return np.nan, _INVALID
-    if s < e and (buf[s] == 101 or buf[s] == 69):  # 'e' / 'E'
+        e = _field_end(buf, s)
+        if s != s_num:  # a lone "." or "-."
+            return np.nan, _INVALID, e
+        w = e
+        while w > s and (buf[w - 1] == 32 or buf[w - 1] == 9 or buf[w - 1] == _CR):
+            w -= 1
+        if w == s:
+            return np.nan, (_EMPTY if not neg else _INVALID), e
+        if _word_is(buf, s, w, _NAN_W):
+            return np.nan, _NONFINITE, e
+        if _word_is(buf, s, w, _INF_W) or _word_is(buf, s, w, _INFINITY_W):
+            return (-np.inf if neg else np.inf), _NONFINITE, e
+        return np.nan, _INVALID, e
+    if s < n and (buf[s] == 101 or buf[s] == 69):  # 'e' / 'E'
         s += 1
         eneg = False
-        if s < e and (buf[s] == 45 or buf[s] == 43):
+        if s < n and (buf[s] == 45 or buf[s] == 43):
             eneg = buf[s] == 45
             s += 1
-        if s == e or not (48 <= buf[s] <= 57):
-            return np.nan, _INVALID
+        if s >= n or not (48 <= buf[s] <= 57):
+            return np.nan, _INVALID, _field_end(buf, s)
         ex = 0
-        while s < e and 48 <= buf[s] <= 57:
+        while s < n and 48 <= buf[s] <= 57:
             if ex < 100000:
                 ex = ex * 10 + (buf[s] - 48)
             s += 1
         exp10 += -ex if eneg else ex
-    if s != e:
-        return np.nan, _INVALID
+    while s < n and (buf[s] == 32 or buf[s] == 9 or buf[s] == _CR):
+        s += 1
+    if not _is_delim(buf, s):
+        return np.nan, _INVALID, _field_end(buf, s)
     if mant == 0:
-        return (-0.0 if neg else 0.0), _OK
+        return (-0.0 if neg else 0.0), _OK, s
     if not lossy and ndig <= 15 and -22 <= exp10 <= 22:
         v = float(mant) * _POW10[exp10] if exp10 >= 0 else float(mant) / _POW10[-exp10]
-        return (-v if neg else v), _OK
+        return (-v if neg else v), _OK, s
+    # Outside the exact fast path (or overflowing to inf): Python decides.
     v = float(mant) * 10.0**exp10
-    if not np.isfinite(v):
-        # Overflow to ±inf is a real non-finite sample; leave the verdict to Python.
-        return (-v if neg else v), _INEXACT
-    return (-v if neg else v), _INEXACT
+    return (-v if neg else v), _INEXACT, s
 
 
 @jit
@@ -230,9 +250,6 @@ def parse_rows(
         field = 0
         while True:
             fs = pos
-            while pos < n and buf[pos] != _COMMA and buf[pos] != _NL:
-                pos += 1
-            fe = pos
             if field >= n_fields:
                 # Too many fields: count them all for the message.
                 extra = field + 1
@@ -242,7 +259,8 @@ def parse_rows(
                     pos += 1
                 return FIELD_COUNT, pos, row, blank, ls, extra, fs
             if field == 1:
-                e2 = fe
+                pos = _field_end(buf, pos)
+                e2 = pos
                 if e2 > fs and buf[e2 - 1] == _CR:
                     e2 -= 1
                 k = _match_name(buf, fs, e2, names_blob, name_offsets)
@@ -251,21 +269,16 @@ def parse_rows(
                 out_code[row] = k
             else:
                 col = 0 if field == 0 else field - 1
-                v, st = parse_float(buf, fs, fe)
-                if st == _OK:
-                    out_vals[row, col] = v
-                elif st == _INEXACT:
-                    out_vals[row, col] = v
+                v, st, pos = parse_float(buf, pos)
+                out_vals[row, col] = v
+                if st == _INEXACT:
                     flags |= FLAG_INEXACT
-                elif field <= n_core:
-                    if st == _INVALID:
-                        return NOT_A_NUMBER, pos, row, blank, ls, field, fs
-                    out_vals[row, col] = v
-                    flags |= FLAG_NONFINITE
-                else:
-                    out_vals[row, col] = v
-                    if st == _INVALID:
-                        out_vals[row, col] = np.nan
+                elif st != _OK:
+                    if field <= n_core:
+                        if st == _INVALID:
+                            return NOT_A_NUMBER, pos, row, blank, ls, field, fs
+                        flags |= FLAG_NONFINITE
+                    elif st == _INVALID:
                         flags |= FLAG_EXTRA_BAD
             field += 1
             if pos >= n or buf[pos] == _NL:
@@ -278,3 +291,28 @@ def parse_rows(
         row += 1
         pos += 1  # past the newline (or beyond the end)
     return DONE, pos, row, blank, n, 0, n
+
+
+@jit
+def gather_stream(
+    vals: NDArray[np.float64],
+    idx: NDArray[np.int64],
+    t: NDArray[np.float64],
+    acc: NDArray[np.float64],
+    gyr: NDArray[np.float64],
+    mag: NDArray[np.float64],
+    extra: NDArray[np.float64],
+) -> None:
+    """Copy rows ``idx`` of ``vals`` (t, 9 values, extras) into contiguous stream arrays.
+
+    ``t`` (N,), ``acc``/``gyr``/``mag`` (N, 3), ``extra`` (n_extra, N).
+    """
+    for i in range(idx.shape[0]):
+        r = idx[i]
+        t[i] = vals[r, 0]
+        for a in range(3):
+            acc[i, a] = vals[r, 1 + a]
+            gyr[i, a] = vals[r, 4 + a]
+            mag[i, a] = vals[r, 7 + a]
+        for j in range(extra.shape[0]):
+            extra[j, i] = vals[r, 10 + j]

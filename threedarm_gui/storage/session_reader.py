@@ -37,6 +37,7 @@ Read, with a warning in ``Session.warnings`` and a count in ``Session.skipped``:
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -227,7 +228,7 @@ def read_session(
             "recording?); recover_session() repairs a crashed one",
         )
     data = path.read_bytes()
-    if not data.strip():
+    if re.match(rb"\s*\Z", data):  # (no copy of a large file, unlike strip())
         raise SessionFormatError(path, None, "file is empty (no header line)")
     columns, pos = _parse_header(path, data)
     n_fields = len(columns)
@@ -312,8 +313,7 @@ def read_session(
             if name in meta.get("sensors", []):
                 problems.warn(None, f"sensor {name!r} is declared in the sidecar but has no rows")
             continue
-        block = vals[idx]
-        t = block[:, 0].copy()
+        t, acc, gyr, mag, extra_block = _gather(vals, idx, len(extra_names))
         dt = np.diff(t)
         back = np.flatnonzero(dt < 0.0)
         if back.size:
@@ -331,21 +331,15 @@ def read_session(
                 _line_of(buf, int(starts[idx[dup[0] + 1]])),
                 f"sensor {name!r}: skipped {dup.size} rows repeating the previous t (first here)",
             )
-            unique = np.concatenate(([True], dt != 0.0))
-            block = block[unique]
-            t = t[unique]
-        extra = {}
-        for j, col in enumerate(extra_names):
-            values = block[:, len(CORE_COLUMNS) - 1 + j].copy()
-            if not np.all(np.isnan(values)):
-                extra[col] = values
-        stream = SensorStream(
-            t=t,
-            acc=np.ascontiguousarray(block[:, 1:4]),
-            gyr=np.ascontiguousarray(block[:, 4:7]),
-            mag=np.ascontiguousarray(block[:, 7:10]),
-            extra=extra,
-        )
+            t, acc, gyr, mag, extra_block = _gather(
+                vals, idx[np.concatenate(([True], dt != 0.0))], len(extra_names)
+            )
+        extra = {
+            col: extra_block[j]
+            for j, col in enumerate(extra_names)
+            if not np.all(np.isnan(extra_block[j]))
+        }
+        stream = SensorStream(t=t, acc=acc, gyr=gyr, mag=mag, extra=extra)
         if unit_checks:
             for w in check_units(name, stream):
                 problems.warn(None, w)
@@ -358,6 +352,26 @@ def read_session(
         skipped=skipped,
         columns=columns,
     )
+
+
+def _gather(
+    vals: NDArray[np.float64], idx: NDArray[np.int64], n_extra: int
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+]:
+    """Rows ``idx`` of the parsed block as contiguous t, acc, gyr, mag and extra arrays."""
+    n = idx.shape[0]
+    t = np.empty(n)
+    acc = np.empty((n, 3))
+    gyr = np.empty((n, 3))
+    mag = np.empty((n, 3))
+    extra = np.empty((n_extra, n))
+    csv_parse.gather_stream(vals, idx, t, acc, gyr, mag, extra)
+    return t, acc, gyr, mag, extra
 
 
 def _last_line_start(data: bytes) -> int:
