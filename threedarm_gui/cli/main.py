@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from threedarm_gui import __version__
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("process", "evaluate", "scan", "record", "orientation")
+COMMANDS: tuple[str, ...] = ("process", "evaluate", "scan", "record", "orientation", "simulate")
 
 
 class UserError(Exception):

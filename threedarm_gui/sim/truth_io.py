@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import TextIO
+from typing import BinaryIO
 
 import numpy as np
 
+from threedarm_gui.sim.movements import PHASES
 from threedarm_gui.sim.truth import TruthTrack
+from threedarm_gui.storage.atomic import atomic_binary_writer
+from threedarm_gui.storage.csv_format import KIND_LABEL, ColumnFormat, RowFormatter
 
 TRUTH_COLUMNS: tuple[str, ...] = (
     "t",
@@ -46,37 +49,46 @@ TRUTH_COLUMNS: tuple[str, ...] = (
 HEADER = ",".join(TRUTH_COLUMNS)
 
 
-def write_truth_header(f: TextIO) -> None:
-    """Write the header line of a truth file."""
-    f.write(HEADER + "\n")
+_FORMATS = ("%.6f", *(["%.7f"] * 6), *(["%.8f"] * 16), "%.4f", "%.4f")
 
 
-def write_truth_rows(f: TextIO, truth: TruthTrack) -> None:
-    """Append the rows of ``truth`` (t with 6 decimals, positions 7, quaternions 8)."""
-    num = np.column_stack(
+def _formatter() -> RowFormatter:
+    fmts = [ColumnFormat.parse(f) for f in _FORMATS] + [ColumnFormat(KIND_LABEL, 0)]
+    return RowFormatter(fmts, PHASES)
+
+
+def write_truth_header(f: BinaryIO) -> None:
+    """Write the header line of a truth file to a binary stream."""
+    f.write((HEADER + "\n").encode("utf-8"))
+
+
+def write_truth_rows(f: BinaryIO, truth: TruthTrack) -> None:
+    """Append the rows of ``truth``: t with 6 decimals, positions 7, quaternions 8, angles 4."""
+    names, inverse = np.unique(truth.phase, return_inverse=True)
+    unknown = [str(n) for n in names if str(n) not in PHASES]
+    if unknown:
+        raise ValueError(f"unknown phase label(s) {unknown} (known: {', '.join(PHASES)})")
+    labels = np.array([PHASES.index(str(n)) for n in names], dtype=np.int64)[inverse]
+    block = np.column_stack(
         [
+            truth.t,
             truth.elbow,
             truth.wrist,
             truth.q_upper_gb,
             truth.q_lower_gb,
             truth.q_upper_sensor_gb,
             truth.q_lower_sensor_gb,
+            truth.elbow_flexion_deg,
+            truth.pronation_deg,
+            labels.astype(np.float64),
         ]
     )
-    lines = []
-    for i in range(len(truth)):
-        pos = ",".join(f"{v:.7f}" for v in num[i, :6])
-        quats = ",".join(f"{v:.8f}" for v in num[i, 6:])
-        lines.append(
-            f"{truth.t[i]:.6f},{pos},{quats},{truth.elbow_flexion_deg[i]:.4f},"
-            f"{truth.pronation_deg[i]:.4f},{truth.phase[i]}\n"
-        )
-    f.write("".join(lines))
+    _formatter().write(f, block)
 
 
 def write_truth(path: str | Path, truth: TruthTrack) -> None:
-    """Write ``truth`` to ``path`` (header and all rows)."""
-    with open(path, "w", encoding="utf-8", newline="") as f:
+    """Write ``truth`` to ``path`` (header and all rows), atomically."""
+    with atomic_binary_writer(Path(path)) as f:
         write_truth_header(f)
         write_truth_rows(f, truth)
 
