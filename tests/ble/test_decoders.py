@@ -164,7 +164,7 @@ def test_bad_profiles_are_refused_with_the_reason(change: dict[str, object], mes
 def test_profile_file_errors_name_the_file(tmp_path: Path) -> None:
     bad = tmp_path / "p.toml"
     bad.write_text("[gatt\n", encoding="utf-8")
-    with pytest.raises(ProfileError, match="p.toml"):
+    with pytest.raises(ProfileError, match=r"p\.toml"):
         load_profile(bad)
     with pytest.raises(ProfileError, match="cannot read"):
         load_profile(tmp_path / "missing.toml")
