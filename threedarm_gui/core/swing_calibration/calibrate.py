@@ -44,6 +44,7 @@ Array = NDArray[np.float64]
 _GUARD_S = 0.15
 #: Rest samples kept around the swing (they obey the model too: ω = 0, f = g·u).
 _SWING_MARGIN_S = 0.2
+_FIT_LEAD_IN_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,7 @@ def _sensor_estimate(
     )
     gyr = grid.gyr[sensor][swing] - st.gyro_bias_rad_s
     ax = swing_axis(gyr, grid.dt)
-    fit = fit_lever_arm(grid.acc[sensor][swing], gyr, st.up, st.gravity_m_s2, grid.dt)
+    fit = fit_lever_arm(grid.acc[sensor][swing], gyr, ax.axis, grid.dt)
     q = sensor_to_segment(st.up, ax.axis, side)
     return SensorEstimate(
         still=st,
@@ -293,7 +294,7 @@ def calibrate_swing(
     if side not in ("right", "left"):
         raise CalibrationError(f"side must be 'right' or 'left', got {side!r}")
     lim = limits or QualityLimits()
-    pp = phase_params or PhaseParams(min_still_s=0.0)
+    pp = phase_params or PhaseParams()
     grid = resample_streams(streams)
     report = QualityReport()
     try:
@@ -305,7 +306,12 @@ def calibrate_swing(
     i0, i1 = grid.index(phases.t_still_start), grid.index(phases.t_still_end)
     still = slice(i0 + guard if i1 - i0 > 4 * guard else i0, max(i1 - guard, i0 + 1) + 1)
     margin = round(_SWING_MARGIN_S / grid.dt)
-    swing = slice(i1, min(grid.index(phases.t_swing_end) + margin, len(grid.t)))
+    # The fit starts half a second before the swing: rest samples pin the bias and gravity.
+    lead_in = round(_FIT_LEAD_IN_S / grid.dt)
+    swing = slice(
+        max(still.start, still.stop - lead_in),
+        min(grid.index(phases.t_swing_end) + margin, len(grid.t)),
+    )
     if still.stop - still.start < 10:
         report.add(
             at_least(

@@ -34,10 +34,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from threedarm_gui.core import quaternion as qt
-from threedarm_gui.core.swing_calibration.phases import up_direction_track
+from threedarm_gui.core.swing_calibration.phases import integrate_gyro
 from threedarm_gui.core.swing_calibration.signals import (
     CalibrationError,
     moving_average,
+    odd_window,
     smooth_and_derivative,
 )
 
@@ -137,12 +138,15 @@ def axis_tilt_deg(up: Array, axis: Array) -> float:
 class LeverArmFit:
     """Shoulder-to-sensor vector from the rigid-body relation (see module doc).
 
-    ``r_m`` (3,) in sensor axes; ``residual_rms_m_s2`` RMS of |f − g·u − A r| over the swing;
-    ``signal_rms_m_s2`` RMS of |f − g·u| (what the model has to explain); ``std_m`` (3,)
+    ``r_m`` (3,) in sensor axes; ``acc_bias_m_s2`` (3,) the accelerometer bias seen (its
+    component along the swing axis is not observable and set to 0);
+    ``residual_rms_m_s2`` RMS of the fit's residual over the swing;
+    ``signal_rms_m_s2`` RMS of |f − Qᵀh₀| (the part of f that is not static gravity); ``std_m`` (3,)
     standard errors of r; ``n`` samples used.
     """
 
     r_m: Array
+    acc_bias_m_s2: Array
     residual_rms_m_s2: float
     signal_rms_m_s2: float
     std_m: Array
@@ -150,7 +154,9 @@ class LeverArmFit:
 
     @property
     def relative_residual(self) -> float:
-        return self.residual_rms_m_s2 / max(self.signal_rms_m_s2, 1e-9)
+        """Residual over signal; a slow swing's small signal counts as 0.5 m/s² (so sensor
+        noise alone never fails the fit; the length precision judges slow swings)."""
+        return self.residual_rms_m_s2 / max(self.signal_rms_m_s2, 0.5)
 
     @property
     def radius_m(self) -> float:
@@ -173,47 +179,78 @@ def _skew(v: Array) -> Array:
     return out
 
 
+def _plane_basis(axis: Array) -> Array:
+    """Two orthonormal columns (3, 2) spanning the plane perpendicular to ``axis``."""
+    a = axis / np.linalg.norm(axis)
+    helper = np.eye(3)[int(np.argmin(np.abs(a)))]
+    e1 = np.cross(a, helper)
+    e1 /= np.linalg.norm(e1)
+    out: Array = np.stack([e1, np.cross(a, e1)], axis=1)
+    return out
+
+
 def fit_lever_arm(
     acc: Array,
     gyr_unbiased: Array,
-    up0: Array,
-    gravity_m_s2: float,
+    axis: Array,
     dt: float,
     *,
     smooth_s: float = 0.1,
     huber_k: float = 1.5,
     iterations: int = 15,
 ) -> LeverArmFit:
-    """Solve f − g·u = ([ω̇]× + [ω]×²)·r for r by Huber IRLS (module doc).
+    """Solve the rigid-body relation for r (with bias and initial gravity) by Huber IRLS.
 
-    ``acc`` (N, 3) m/s² and ``gyr_unbiased`` (N, 3) rad/s over the swing, starting at the
-    last still-pose sample where the up direction is ``up0``.
+    ``acc`` (N, 3) m/s² and ``gyr_unbiased`` (N, 3) rad/s over the swing, starting shortly
+    before it (the arm may sway: the gyroscope follows it); ``axis`` (3,) the swing axis.
+
+    With an accelerometer bias b_a (constant, sensor axes), ``h`` = g·u₀ the gravity
+    reaction in the sensor frame at the first sample and Q = R(q_0t) the orientation
+    integrated from the gyroscope, the accelerometer reads
+
+        f = A·r + b_a + Qᵀ·h,      A = [ω̇]× + [ω]×²,
+
+    linear in (r, b_a, h). Estimating h (rather than taking it from the still-pose mean)
+    keeps any sway at the start of the swing out of r. A single-axis swing sees neither r
+    nor b_a along the axis (a × r vanishes; b_a∥ and h∥ add up), so r and b_a are sought in
+    the plane perpendicular to it (for r: zero for a sensor on the arm's line through the
+    shoulder): 2 + 2 + 3 unknowns.
     """
     if len(acc) < 20:
         raise CalibrationError("the swing is too short to estimate the lengths")
-    up = up_direction_track(gyr_unbiased, dt, up0)
+    q = integrate_gyro(gyr_unbiased, dt)
+    qt_mat = np.swapaxes(qt.to_matrix(q), -1, -2)  # Qᵀ: first-sample frame → current frame
     omega, omega_dot = smooth_and_derivative(gyr_unbiased, dt, smooth_s)
     f_s, _ = smooth_and_derivative(acc, dt, smooth_s)
     sk_w = _skew(omega)
-    a_mat = _skew(omega_dot) + sk_w @ sk_w
-    b = f_s - gravity_m_s2 * up
+    basis = _plane_basis(axis)
+    eye = np.broadcast_to(basis, (len(acc), 3, 2))
+    design = np.concatenate([(_skew(omega_dot) + sk_w @ sk_w) @ basis, eye, qt_mat], axis=2)
+    b = f_s
+    h0 = f_s[:5].mean(axis=0)
+    dyn = b - qt_mat @ h0  # what the dynamics (and the bias change) must explain
+    signal_rms = float(np.sqrt(np.mean(np.sum(dyn**2, axis=1))))
     weights = np.ones(len(b))
-    r = np.zeros(3)
-    e = np.linalg.norm(b, axis=1)
+    x = np.zeros(design.shape[2])
+    e = np.linalg.norm(dyn, axis=1)
     for _ in range(iterations):
-        m = np.einsum("n,nij,nik->jk", weights, a_mat, a_mat)
-        v = np.einsum("n,nij,ni->j", weights, a_mat, b)
-        r = np.linalg.solve(m, v)
-        e = np.linalg.norm(b - a_mat @ r, axis=1)
-        scale = 1.4826 * float(np.median(e)) + 1e-9
+        m = np.einsum("n,nij,nik->jk", weights, design, design)
+        v = np.einsum("n,nij,ni->j", weights, design, b)
+        x = np.linalg.solve(m, v)
+        e = np.linalg.norm(b - design @ x, axis=1)
+        # Rest samples fit perfectly; a floor keeps them from shrinking the scale to nothing.
+        scale = max(1.4826 * float(np.median(e)), 0.05 * signal_rms, 0.02)
         weights = np.where(e <= huber_k * scale, 1.0, huber_k * scale / np.maximum(e, 1e-12))
-    m = np.einsum("nij,nik->jk", a_mat, a_mat)
-    sigma2 = float(np.sum(e**2)) / max(3 * len(b) - 3, 1)
-    std = np.sqrt(np.diag(sigma2 * np.linalg.inv(m)))
+    m = np.einsum("nij,nik->jk", design, design)
+    # Smoothing correlates neighbouring residuals: count one independent sample per window.
+    n_window = odd_window(smooth_s, dt, minimum=5)
+    sigma2 = n_window * float(np.sum(e**2)) / max(3 * len(b) - design.shape[2], 1)
+    cov = basis @ (sigma2 * np.linalg.inv(m))[:2, :2] @ basis.T
     return LeverArmFit(
-        r_m=r,
+        r_m=basis @ x[:2],
+        acc_bias_m_s2=basis @ x[2:4],
         residual_rms_m_s2=float(np.sqrt(np.mean(e**2))),
-        signal_rms_m_s2=float(np.sqrt(np.mean(np.sum(b**2, axis=1)))),
-        std_m=std,
+        signal_rms_m_s2=signal_rms,
+        std_m=np.sqrt(np.maximum(np.diag(cov), 0.0)),
         n=len(b),
     )

@@ -173,6 +173,20 @@ def _segments(mask: BoolArray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
+def _motion_onset(sig: MotionSignals, q0: int, q1: int) -> int:
+    """Index where the swing really starts, walking back from the off-threshold crossing.
+
+    The hysteresis ends the still pose where |ω| exceeds the off threshold, by which time a
+    slow swing has already turned the arm a little; walk back to where every sensor's
+    smoothed |ω| was at its still-pose level (90th percentile of the quiet run × 1.5).
+    """
+    levels = {s: 1.5 * float(np.percentile(w[q0:q1], 90)) for s, w in sig.gyro_norm.items()}
+    k = q1 - 1
+    while k > q0 and any(sig.gyro_norm[s][k] > levels[s] for s in levels):
+        k -= 1
+    return k
+
+
 def detect_phases(grid: CommonGrid, p: PhaseParams | None = None) -> SwingPhases:
     """Find still pose, swing and return to rest; :class:`CalibrationError` if impossible."""
     p = p or PhaseParams()
@@ -208,7 +222,7 @@ def detect_phases(grid: CommonGrid, p: PhaseParams | None = None) -> SwingPhases
                 end = (r0, r1)
                 break
         stop = end[0] if end is not None else len(grid.t)
-        ups = up_direction_track(grid.gyr[UPPER][q1 - 1 : stop] - bias, grid.dt, up0)
+        ups = up_direction_track(grid.gyr[UPPER][q0:stop] - bias, grid.dt, up0)
         peak = float(np.max(angle_between_vectors_deg(ups, up0)))
         if peak < p.swing_min_angle_deg:
             continue  # a fidget, not the swing
@@ -217,10 +231,11 @@ def detect_phases(grid: CommonGrid, p: PhaseParams | None = None) -> SwingPhases
                 "the swing did not end with the arm back down and still: after the swing let "
                 f"the arm hang still for at least {p.min_rest_after_s:g} s"
             )
+        start = _motion_onset(sig, q0, q1)
         return SwingPhases(
             t_still_start=float(grid.t[q0]),
-            t_still_end=float(grid.t[q1 - 1]),
-            t_swing_start=float(grid.t[q1 - 1]),
+            t_still_end=float(grid.t[start]),
+            t_swing_start=float(grid.t[start]),
             t_swing_end=float(grid.t[end[0]]),
             t_rest_end=float(grid.t[end[1] - 1]),
             peak_angle_deg=peak,

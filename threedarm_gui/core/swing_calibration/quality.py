@@ -15,13 +15,13 @@ class QualityLimits:
     """Limits of the checks (units in the names)."""
 
     min_still_s: float = 2.0
-    still_max_spread_deg: float = 2.0  # gravity direction wander in the still pose
+    still_max_spread_deg: float = 1.5  # gravity direction wander in the still pose
     still_max_gyro_rms_rad_s: float = 0.05  # rotation left after removing the bias
     min_amplitude_deg: float = 30.0
     max_peak_rate_rad_s: float = 6.0  # ≈ 340°/s
     min_swing_duration_s: float = 1.0
     max_plane_deviation_deg: float = 15.0  # swing axis off the horizontal, or wobble
-    max_elbow_angle_deg: float = 8.0  # the two sensors' swing geometry differs by this
+    max_elbow_angle_deg: float = 5.0  # the two sensors' swing geometry differs by this
     max_rate_mismatch: float = 0.15  # RMS(|ω_L| − |ω_U|) / RMS|ω_U|
     length_range_m: tuple[float, float] = (0.15, 0.50)
     max_relative_residual: float = 0.15
