@@ -475,11 +475,30 @@ def _update_hard_iron(c: Array, s: Array, mag: Array) -> None:
     s[S_HI_EST : S_HI_EST + 3] = est
     if weakest >= c[C_HI_MIN_INFO]:
         norm = math.sqrt(np.sum(est * est))
+        applied = s[S_HI_OFFSET : S_HI_OFFSET + 3]
+        was_zero = applied[0] == 0.0 and applied[1] == 0.0 and applied[2] == 0.0
         if c[C_HI_MIN] <= norm <= c[C_HI_MAX]:
+            if was_zero:
+                _forget_mag_reference(s)
             s[S_HI_OFFSET : S_HI_OFFSET + 3] = est
-        elif norm < 0.5 * c[C_HI_MIN]:
+        elif norm < 0.5 * c[C_HI_MIN] and not was_zero:
             # Hysteresis: an offset that has gone away is dropped again.
             s[S_HI_OFFSET : S_HI_OFFSET + 3] = 0.0
+            _forget_mag_reference(s)
+
+
+@_jit
+def _forget_mag_reference(s: Array) -> None:
+    """The corrected field differs from the learned norm/dip and heading: learn them anew.
+
+    Also restarts VQF's fast initial heading convergence (gain ≥ 1/N), since the heading
+    so far came from a field with the wrong offset.
+    """
+    s[S_K_MAG_INIT] = 1.0
+    s[S_MAG_REF_NORM] = 0.0
+    s[S_MAG_REF_DIP] = 0.0
+    s[S_MAG_CAND_T] = 0.0
+    s[S_MAG_CAND_NORM] = -1.0
 
 
 @_jit
