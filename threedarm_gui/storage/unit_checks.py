@@ -8,7 +8,7 @@ errors in strict mode. Thresholds and why:
 * gyroscope: arm motion rarely exceeds 15 rad/s (≈ 860 °/s); a 99th percentile norm
   above 25 rad/s (≈ 1430 °/s) means the file is almost surely in °/s.
 * magnetometer: the earth's field is 25–65 µT; a median norm in 0.15–0.8 looks like gauss
-  (or 0.015–0.08 like mT), in 10 000–100 000 like nT, in 150–800 like mG; otherwise
+  (or 0.015–0.08 like mT), in 10 000–100 000 like nT, in 200–800 like mG; otherwise
   outside 10–150 µT is reported as disturbed or mis-scaled. An all-zero magnetometer
   (a 6-axis device) is reported too.
 * saturation: a run of at least ``SATURATION_RUN`` consecutive samples equal to a
@@ -70,7 +70,7 @@ def check_magnetometer(sensor: str, mag: NDArray[np.float64]) -> list[str]:
     units = (
         (0.015, 0.08, "mT"),
         (0.15, 0.8, "gauss"),
-        (150.0, 800.0, "mG"),
+        (200.0, 800.0, "mG"),
         (1.0e4, 1.0e5, "nT"),
     )
     for lo, hi, unit in units:
