@@ -19,6 +19,7 @@ Output times are strictly increasing per device.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -54,7 +55,8 @@ class ClockAligner:
 
     ``period_s``: nominal sample period; ``counter_modulus`` / ``device_time_wrap_s``
     select the counter / timestamp mode (neither: arrival mode); ``window`` points in the
-    fit; ``max_drift``: bound on |b − 1|.
+    fit; ``max_drift``: bound on |b − 1|; ``min_fit_span_s``: device time the window must
+    span before the drift is fitted (b = 1 until then; 2 s in arrival mode, else 5 s).
     """
 
     def __init__(
@@ -65,6 +67,7 @@ class ClockAligner:
         window: int = 2000,
         refit_every: int = 25,
         max_drift: float | None = None,
+        min_fit_span_s: float | None = None,
     ) -> None:
         self.period_s = period_s
         self.counter_modulus = counter_modulus
@@ -81,6 +84,12 @@ class ClockAligner:
             max_drift if max_drift is not None else (0.05 if self.mode == "arrival" else 1e-3)
         )
         self.refit_every = refit_every
+        # A slope from a shorter span is noisier than the drift it would correct.
+        # Arrival mode fits sooner: its nominal rate can be off by more than a clock drifts.
+        self.min_fit_span_s = (
+            min_fit_span_s if min_fit_span_s is not None else 2.0 if self.mode == "arrival" else 5.0
+        )
+        self._fitted = False
         self._pts: deque[tuple[float, float]] = deque(maxlen=window)
         self._a: float | None = None
         self._b = 1.0
@@ -93,7 +102,8 @@ class ClockAligner:
         self._last_arrival: float | None = None
         self._last_t = -np.inf
         self._new_segment = False
-        self._late: deque[float] = deque(maxlen=20)
+        # A delay must persist this long to count as loss (stalls of a few 100 ms happen).
+        self._late: deque[float] = deque(maxlen=max(20, round(1.5 / period_s)))
         self.lost = 0
         self.duplicates = 0
 
@@ -130,7 +140,16 @@ class ClockAligner:
         if self._a is None or arrival_s - self._b * x < self._a:
             self._a = arrival_s - self._b * x  # lower envelope moves down at once
         self._since_fit += 1
-        if self._since_fit >= self.refit_every and len(self._pts) >= 2 * self.refit_every:
+        # No refit while a possible loss is being confirmed: its points would bend the slope.
+        q = max(5, round(0.25 / self.period_s))  # longer than a connection interval
+        suspect = len(self._late) >= q and (
+            min(itertools.islice(reversed(self._late), q)) > 0.75 * self.period_s * self._b
+        )
+        if (
+            self._since_fit >= self.refit_every
+            and len(self._pts) >= 2 * self.refit_every
+            and not suspect
+        ):
             self._refit()
         t = max(self.predict(x), self._last_t + 1e-6)
         self._last_t = t
@@ -140,9 +159,14 @@ class ClockAligner:
         self._since_fit = 0
         pts = np.asarray(self._pts, dtype=np.float64)
         x, y = pts[:, 0], pts[:, 1]
-        if x[-1] - x[0] > 10 * self.period_s:
-            b = float(np.polyfit(x, y, 1)[0])
+        if x[-1] - x[0] > max(10 * self.period_s, self.min_fit_span_s):
+            # Slope through the lower envelope (the earliest arrival of each chunk), not
+            # through all points: batching and stalls only ever delay arrivals.
+            chunks = np.array_split(np.arange(x.size), 8)
+            idx = np.array([c[np.argmin(y[c] - x[c])] for c in chunks if c.size])
+            b = float(np.polyfit(x[idx], y[idx], 1)[0])
             self._b = min(max(b, 1.0 - self.max_drift), 1.0 + self.max_drift)
+            self._fitted = True
         self._a = float(np.min(y - self._b * x))
 
     def _position(
@@ -192,7 +216,8 @@ class ClockAligner:
             step = max(1, 1 + round(late / (p * self._b)))
         else:
             late = arrival_s - self.predict((self._count + 1) * p)
-            self._late.append(late)
+            if self._fitted:  # before the rate is known a delay may be a rate error
+                self._late.append(late)
             # A persistent delay of most of a period means samples went missing.
             if len(self._late) == self._late.maxlen and min(self._late) > 0.75 * p * self._b:
                 step = 1 + round(min(self._late) / (p * self._b))
