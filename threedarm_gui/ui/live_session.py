@@ -7,7 +7,6 @@ the worker drains. Nothing here blocks or waits on the worker.
 
 from __future__ import annotations
 
-import asyncio
 import logging
 from collections.abc import Callable
 from pathlib import Path
@@ -153,8 +152,8 @@ class LiveSession(QObject):
         return any(s.status().state == DeviceState.LOST for s in self.sources.values())
 
     async def shutdown(self) -> None:
-        """Stop recording, close sources, stop the worker (waits at most 2 s for it)."""
+        """Stop recording, close sources, stop the worker thread."""
         self.stop_recording()
         await self.disconnect_sources()
         self.worker.request_stop()
-        await asyncio.get_running_loop().run_in_executor(None, self.worker.wait, 2000)
+        self.worker.wait(2000)  # the worker polls every few ms: this returns at once

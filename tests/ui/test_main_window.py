@@ -1,0 +1,151 @@
+"""The real main window driven end to end: connect the simulated sensors, calibrate from the
+still pose, record 10 s, stop, check the file holds every sample the sources produced,
+replay it (scrub, play, reprocess), and render the arm."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import qasync
+
+from threedarm_gui.core.samples import ImuSample
+from threedarm_gui.storage import read_session
+from threedarm_gui.ui.main_window import MainWindow
+
+TIME_SCALE = 4.0  # session seconds per wall second: the pipeline keeps up with 2×100 Hz × 4
+
+
+@pytest.fixture
+def loop(qapp: Any) -> Iterator[qasync.QEventLoop]:
+    lp = qasync.QEventLoop(qapp)
+    asyncio.set_event_loop(lp)
+    yield lp
+    lp.close()  # also shuts down its worker-thread executor
+    asyncio.set_event_loop(None)
+
+
+@pytest.fixture
+def window(qtbot: Any, loop: qasync.QEventLoop, tmp_path: Path) -> Iterator[MainWindow]:
+    w = MainWindow(sim_time_scale=TIME_SCALE)
+    qtbot.addWidget(w)
+    w.set_sessions_folder(tmp_path / "sessions")
+    yield w
+    loop.run_until_complete(w.shutdown())
+
+
+async def wait_for(cond: Any, timeout_s: float, what: str) -> None:
+    t_end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > t_end:
+            raise AssertionError(f"timed out waiting for {what}")
+        await asyncio.sleep(0.02)
+
+
+def test_record_ten_seconds_keeps_every_sample_then_replay(
+    window: MainWindow, loop: qasync.QEventLoop, qtbot: Any
+) -> None:
+    window.show()
+    seen: list[ImuSample] = []
+    recording = window.live.recorder
+
+    def listen(s: ImuSample) -> None:
+        if recording.recording:
+            seen.append(s)
+
+    window.live.add_listener(listen)
+
+    async def check_file_and_replay(path: Path) -> None:
+        assert not window.errors, window.errors
+        assert window.calibration is not None
+        # The status panel and the live view were updated along the way.
+        window.update_status()
+        assert window.sensors_panel.table.item(0, 2).text() == "streaming"
+        assert window.frames > 5
+        assert window.live.worker.poses.total > 500
+
+        session = read_session(path)
+        assert session.meta["complete"] is True
+        assert session.meta["calibration"]["method"] == "aligned"
+        assert session.meta["app_version"]
+        assert {d["driver"] for d in session.meta["devices"]} == {"sim"}
+        for sensor in ("upper", "lower"):
+            mine = [s for s in seen if s.sensor == sensor]
+            stream = session.streams[sensor]
+            assert len(stream) == len(mine) >= 900, "every produced sample is in the file"
+            t0 = seen[0].t
+            np.testing.assert_allclose(stream.t, [s.t - t0 for s in mine], atol=1.5e-6)
+            np.testing.assert_allclose(stream.acc, [s.acc for s in mine], rtol=1e-6, atol=1e-6)
+            np.testing.assert_allclose(stream.gyr, [s.gyr for s in mine], rtol=1e-6, atol=1e-6)
+            np.testing.assert_allclose(stream.mag, [s.mag for s in mine], rtol=1e-6, atol=1e-6)
+        # The session list shows the new file.
+        names = [window.session_list.item(i).text() for i in range(window.session_list.count())]
+        assert path.stem in names
+
+        # Replay: processed with the recorded calibration, scrub and play move the arm.
+        data = await window.open_session(path)
+        assert window.replay_dock.isVisible() or not window.isVisible()
+        assert len(data.poses) == len(session.streams["upper"])
+        assert np.all(np.isfinite(data.poses[:, 1:7]))
+        reach = np.linalg.norm(data.poses[:, 4:7], axis=1)
+        assert reach.max() <= 0.30 + 0.35 + 1e-6
+        mid = 0.5 * (data.t_start + data.t_end)
+        window.replay_bar.slider.setValue(window.replay_bar.STEPS // 2)
+        assert window.replay_t == pytest.approx(mid, abs=0.01)
+        i = data.index_at(mid)
+        np.testing.assert_allclose(window.arm_view.segments.pos[2], data.poses[i, 4:7])
+        window.replay_bar.speed_box.setCurrentIndex(window.replay_bar.speed_box.findData(4.0))
+        window.replay_bar.play_button.setChecked(True)
+        await asyncio.sleep(0.5)
+        assert window.replay_t > mid + 0.5, "playing at 4× advances the playhead"
+        window.replay_bar.play_button.setChecked(False)
+        # Reprocess with another filter: the previous result becomes the grey ghost.
+        box = window.replay_bar.filter_box
+        second = next(
+            box.itemText(k) for k in range(box.count()) if box.itemText(k) != data.filter_name
+        )
+        await window.reprocess(second)
+        assert window.replay is not None and window.replay.filter_name == second
+        assert window.arm_view.ghost.visible()
+        assert "wrist RMS diff" in window.replay_bar.compare_label.text()
+
+    async def scenario() -> None:
+        await window.connect_simulated("free")
+        await wait_for(lambda: window.live.worker.phase == "tracking", 30, "still-pose calibration")
+        window.toggle_recording()
+        assert recording.recording
+        await wait_for(lambda: recording.last_t_s >= 10.0, 30, "10 s of recording")
+        path = recording.path
+        window.toggle_recording()
+        assert path is not None
+        await check_file_and_replay(path)
+
+    loop.run_until_complete(asyncio.wait_for(scenario(), 120))
+
+
+def test_settings_are_remembered(qtbot: Any, loop: qasync.QEventLoop, tmp_path: Path) -> None:
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.subject_edit.setText("S07")
+    w.upper_len.setValue(0.28)
+    w.set_sessions_folder(tmp_path / "here")
+    w.close()
+    w2 = MainWindow()
+    qtbot.addWidget(w2)
+    assert w2.subject_edit.text() == "S07"
+    assert w2.upper_len.value() == pytest.approx(0.28)
+    assert w2.sessions_folder == tmp_path / "here"
+    w2.close()
+
+
+def test_errors_reach_the_user(window: MainWindow) -> None:
+    window.toggle_recording()  # not connected
+    assert window.errors == ["Connect sensors before recording."]
+    assert "Connect sensors" in window.statusBar().currentMessage()
+    window.live.worker.error.emit("Tracking stopped: boom")
+    assert window.errors[-1] == "Tracking stopped: boom"
