@@ -92,9 +92,10 @@ class Synth:
         phi = np.radians(self.elbow_bent_deg) * th / max(np.radians(self.amplitude_deg), 1e-9)
         r_l = r_u * Rotation.from_rotvec(phi[:, None] * np.array([0.0, 1.0, 0.0]))
         shoulder = np.zeros((len(t), 3))
-        shoulder[:, 2] = self.shoulder_shift_m * np.sin(
-            np.pi * np.clip((t - self.still_s) / self.swing_s, 0, 1)
-        ) ** 2
+        shoulder[:, 2] = (
+            self.shoulder_shift_m
+            * np.sin(np.pi * np.clip((t - self.still_s) / self.swing_s, 0, 1)) ** 2
+        )
         return r_u, r_l, shoulder
 
     def _sensor(self, t: Array, which: str) -> tuple[Rotation, Array]:

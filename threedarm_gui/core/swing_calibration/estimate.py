@@ -131,7 +131,8 @@ def sensor_to_segment(up: Array, outgoing_axis: Array, side: str) -> Array:
 
 def axis_tilt_deg(up: Array, axis: Array) -> float:
     """Angle (deg) of the swing axis from the horizontal plane (0 for a vertical swing plane)."""
-    return math.degrees(math.asin(min(1.0, abs(float(axis @ up)) / float(np.linalg.norm(up)))))
+    c = abs(float(axis @ up)) / float(np.linalg.norm(up) * np.linalg.norm(axis))
+    return math.degrees(math.asin(min(1.0, c)))
 
 
 @dataclass(frozen=True)

@@ -423,7 +423,12 @@ class SwingPhaseTracker:
         p = self.params
         assert self._t_quiet_start is not None
         elapsed = t - self._t_quiet_start
-        if moving:
+        drift = 0.0
+        if self._count > 20:
+            mean_up = _unit(self._acc_sum[UPPER])
+            drift = float(angle_between_vectors_deg(_unit(self._sm[UPPER].last_acc), mean_up))
+        # Leaving the pose: quick motion, or a slow drift of the gravity direction.
+        if moving or drift > 2.0 * p.still_max_spread_deg:
             if elapsed >= p.min_still_s:
                 self._begin_swing(t)
             else:
@@ -433,10 +438,6 @@ class SwingPhaseTracker:
             self._acc_sum[s] += self._sm[s].last_acc
         self._gyr_sum += gyr
         self._count += 1
-        mean_up = _unit(self._acc_sum[UPPER])
-        drift = float(angle_between_vectors_deg(_unit(self._sm[UPPER].last_acc), mean_up))
-        if self._count > 20 and drift > 2.0 * p.still_max_spread_deg:
-            self._phase = MOVED
 
     def _begin_swing(self, t: float) -> None:
         self._phase = SWINGING

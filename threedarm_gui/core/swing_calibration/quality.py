@@ -24,7 +24,7 @@ class QualityLimits:
     max_elbow_angle_deg: float = 5.0  # the two sensors' swing geometry differs by this
     max_rate_mismatch: float = 0.15  # RMS(|ω_L| − |ω_U|) / RMS|ω_U|
     length_range_m: tuple[float, float] = (0.15, 0.50)
-    max_relative_residual: float = 0.15
+    max_relative_residual: float = 0.10
     max_length_std_m: float = 0.005
     max_given_length_difference_m: float = 0.05
 
