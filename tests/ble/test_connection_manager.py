@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 import time
 
 import pytest
@@ -82,7 +83,7 @@ def test_a_device_that_never_answers_fails_with_a_reason() -> None:
         thingy(ad, "A", never_answers=True)
         src = make(ad, "A", "upper", SessionClock(), connect_timeout_s=0.15, connect_attempts=2)
         t0 = time.monotonic()
-        with pytest.raises(ConnectionError, match="did not answer within 0.15 s"):
+        with pytest.raises(ConnectionError, match=r"did not answer within 0\.15 s"):
             await src.connect()
         assert time.monotonic() - t0 < 2.0
         assert src.status().state == DeviceState.FAILED
@@ -112,7 +113,7 @@ def test_callback_only_enqueues_and_bursts_arrive_in_order() -> None:
         assert got == []  # nothing decoded inside the notification callback
         await asyncio.sleep(0.05)
         assert [marker(s) for s in got] == list(range(500))
-        assert all(b.t > a.t for a, b in zip(got, got[1:], strict=False))
+        assert all(b.t > a.t for a, b in itertools.pairwise(got))
         # malformed packets are counted and skipped
         assert dev.client is not None and dev.client.callback is not None
         dev.client.callback(None, bytearray(b"\x01\x02"))
