@@ -54,10 +54,16 @@ def make_session(path: Path, hours: float, rate_hz: float, seed: int = 0) -> int
     return rows
 
 
-def time_it(fn: Callable[[], object]) -> float:
+def time_it(fn: Callable[[], object]) -> tuple[float, float]:
+    """(wall, CPU) seconds of one call; CPU time is less disturbed by other processes."""
+    c0 = time.process_time()
     t0 = time.perf_counter()
     fn()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def scaled(times: tuple[float, float], factor: float) -> tuple[float, float]:
+    return times[0] * factor, times[1] * factor
 
 
 def main() -> None:
@@ -67,12 +73,17 @@ def main() -> None:
     ap.add_argument("--skip-slow", action="store_true", help="skip loadtxt and savetxt")
     args = ap.parse_args()
 
-    results: list[tuple[str, int, float | None]] = []
+    results: list[tuple[str, int, tuple[float, float] | None]] = []
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.csv"
-        t0 = time.perf_counter()
-        rows = make_session(path, args.hours, args.rate)
-        results.append(("generate (SessionWriter.write_arrays)", rows, time.perf_counter() - t0))
+        rows = 0
+
+        def generate() -> None:
+            nonlocal rows
+            rows = make_session(path, args.hours, args.rate)
+
+        results.append(("generate (SessionWriter.write_arrays)", 0, time_it(generate)))
+        results[-1] = (results[-1][0], rows, results[-1][2])
         size_mb = path.stat().st_size / 1e6
         data = path.read_bytes()
 
@@ -156,7 +167,9 @@ def main() -> None:
             m = min(n_out, 100_000)
             block = np.column_stack([c[:m] for c in cols])
             dt = time_it(lambda: np.savetxt(Path(tmp) / "s.csv", block, fmt=fmts, delimiter=","))
-            results.append((f"np.savetxt 20 columns ({m} rows, scaled)", n_out, dt * n_out / m))
+            results.append(
+                (f"np.savetxt 20 columns ({m} rows, scaled)", n_out, scaled(dt, n_out / m))
+            )
             row_fmt = ",".join(fmts) + "\n"
 
             def percent() -> None:
@@ -166,18 +179,20 @@ def main() -> None:
                         f.write((row_fmt * sub.shape[0]) % tuple(sub.ravel()))
 
             results.append(
-                (f"chunked %-format ({m} rows, scaled)", n_out, time_it(percent) * n_out / m)
+                (f"chunked %-format ({m} rows, scaled)", n_out, scaled(time_it(percent), n_out / m))
             )
 
     print(
         f"session: {args.hours:g} h, 2 sensors at {args.rate:g} Hz, {rows} rows, {size_mb:.0f} MB"
     )
-    print(f"{'approach':45s} {'rows':>10s} {'seconds':>8s} {'rows/s':>12s}")
+    print(f"{'approach':45s} {'rows':>10s} {'wall s':>8s} {'CPU s':>8s} {'rows/s':>12s}")
     for name, n, sec in results:
         if sec is None:
-            print(f"{name:45s} {n:10d} {'-':>8s} {'-':>12s}")
+            print(f"{name:45s} {n:10d} {'-':>8s} {'-':>8s} {'-':>12s}")
         else:
-            print(f"{name:45s} {n:10d} {sec:8.2f} {n / sec:12.0f}")
+            print(f"{name:45s} {n:10d} {sec[0]:8.2f} {sec[1]:8.2f} {n / sec[0]:12.0f}")
+    print("(rows/s from wall time; CPU time counts all threads; both on a machine shared")
+    print(" with other work vary from run to run)")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,9 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections import deque
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -365,10 +367,25 @@ class RowFormatter:
         )
         return out[:size]
 
-    def write(self, stream: BinaryIO, vals: NDArray[np.float64]) -> None:
-        """Write ``vals`` in chunks of ``CHUNK_ROWS`` rows to a binary stream."""
-        for start in range(0, vals.shape[0], CHUNK_ROWS):
-            stream.write(self._format(vals[start : start + CHUNK_ROWS]).data)
+    def write(self, stream: BinaryIO, vals: NDArray[np.float64], threads: int = 2) -> None:
+        """Write ``vals`` in chunks of ``CHUNK_ROWS`` rows to a binary stream, in order.
+
+        Large blocks are formatted by ``threads`` worker threads (the compiled kernels
+        release the GIL), at most two chunks ahead of the writing.
+        """
+        starts = range(0, vals.shape[0], CHUNK_ROWS)
+        if threads <= 1 or len(starts) < 3:
+            for start in starts:
+                stream.write(self._format(vals[start : start + CHUNK_ROWS]).data)
+            return
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            pending: deque[Future[NDArray[np.uint8]]] = deque()
+            for start in starts:
+                pending.append(pool.submit(self._format, vals[start : start + CHUNK_ROWS]))
+                if len(pending) > threads + 1:
+                    stream.write(pending.popleft().result().data)
+            while pending:
+                stream.write(pending.popleft().result().data)
 
 
 def _check_header(header: Sequence[str]) -> None:
