@@ -106,3 +106,20 @@ def test_write_table_refuses_bad_input(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="comma"):
         write_table(tmp_path / "x.csv", ["a"], [np.array(["x,y"])])
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_threaded_chunks_keep_their_order(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    from threedarm_gui.storage import csv_format
+
+    monkeypatch.setattr(csv_format, "CHUNK_ROWS", 700)
+    rng = np.random.default_rng(9)
+    block = np.column_stack([np.arange(10_000) / 50.0, rng.normal(size=10_000)])
+    rf = RowFormatter([ColumnFormat.parse("%.6f"), ColumnFormat.parse("%.7g")])
+    one, two = io.BytesIO(), io.BytesIO()
+    rf.write(one, block, threads=1)
+    rf.write(two, block, threads=2)
+    assert one.getvalue() == two.getvalue()
+    want = "".join(f"{a:.6f},{b:.7g}\n" for a, b in block)
+    assert two.getvalue().decode() == want
