@@ -83,3 +83,19 @@ def test_truth_interpolation_matches_exact_truth_between_grid_points() -> None:
     assert list(interp.phase[:5]) == ["still"] * 5
     at_grid = res.truth.at(res.truth.t[:50])
     np.testing.assert_array_equal(at_grid.wrist, res.truth.wrist[:50])
+
+
+def test_an_hour_at_50_hz_is_fast_and_complete() -> None:
+    import time
+
+    c = SimConfig(
+        movement=MovementSpec(kind="free"), rate_hz=50.0, duration_s=3600.0, truth_rate_hz=1.0
+    )
+    t0 = time.perf_counter()
+    res = simulate(c)
+    elapsed = time.perf_counter() - t0
+    # ≈ 1.5 s here; the bound leaves room for a loaded machine (8 h must stay < 1 min).
+    assert elapsed < 7.0
+    for s in res.streams.values():
+        assert abs(len(s) - 180_000) < 5
+    assert res.truth is not None and len(res.truth) == 3601

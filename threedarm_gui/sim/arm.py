@@ -69,8 +69,23 @@ class SegmentMotion:
     alpha: Array
 
 
+def cross(a: Array, b: Array) -> Array:
+    """Cross product of (..., 3) arrays (broadcast); faster than ``np.cross`` here."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def rotate(q: Array, v: Array) -> Array:
+    """``qt.rotate`` (v_A = q_AB ⊗ v_B ⊗ q_AB*) with the fast cross product."""
+    u = q[..., 1:]
+    t = 2.0 * cross(u, v)
+    out: Array = v + q[..., :1] * t + cross(u, t)
+    return out
+
+
 def _rotate_inv(q: Array, v: Array) -> Array:
-    return qt.rotate(qt.conjugate(q), v)
+    return rotate(q * np.array([1.0, -1.0, -1.0, -1.0]), v)
 
 
 def append_factors(start: SegmentMotion, factors: Sequence[Factor], t: Array) -> SegmentMotion:
@@ -78,10 +93,12 @@ def append_factors(start: SegmentMotion, factors: Sequence[Factor], t: Array) ->
     q, w, al = start.q, start.omega, start.alpha
     for f in factors:
         theta, rate, acc = f.angle(t)
+        if not (np.any(theta) or np.any(rate) or np.any(acc)):
+            continue  # identity over this whole chunk (e.g. faded-out sway)
         a = np.asarray(f.axis, dtype=np.float64)
         qf = qt.from_axis_angle(a, theta)
         w_in = _rotate_inv(qf, w)
-        al = _rotate_inv(qf, al) + acc[:, None] * a - rate[:, None] * np.cross(a, w_in)
+        al = _rotate_inv(qf, al) + acc[:, None] * a - rate[:, None] * cross(a, w_in)
         w = w_in + rate[:, None] * a
         q = qt.multiply(q, qf)
     return SegmentMotion(q, w, al)
@@ -95,8 +112,8 @@ def rest(n: int) -> SegmentMotion:
 def point_acceleration(m: SegmentMotion, r_body: Array) -> Array:
     """Acceleration (N, 3) m/s² in GB of a point fixed at ``r_body`` (3,) m in the frame."""
     w, al = m.omega, m.alpha
-    local = np.cross(al, r_body) + np.cross(w, np.cross(w, r_body))
-    return qt.rotate(m.q, local)
+    local = cross(al, r_body) + cross(w, cross(w, r_body))
+    return rotate(m.q, local)
 
 
 @dataclass
@@ -133,13 +150,13 @@ def arm_motion(
     upper = append_factors(rest(len(t)), shoulder, t)
     r_u = np.array([0.0, 0.0, -upper_length_m])
     r_l = np.array([0.0, 0.0, -lower_length_m])
-    elbow_pos = qt.rotate(upper.q, r_u)
+    elbow_pos = rotate(upper.q, r_u)
     elbow_acc = point_acceleration(upper, r_u)
     if not with_lower:
         nan3 = np.full_like(elbow_pos, np.nan)
         nan_seg = SegmentMotion(np.full_like(upper.q, np.nan), nan3, nan3.copy())
         return ArmMotion(upper, nan_seg, elbow_pos, nan3.copy(), elbow_acc, nan3.copy())
     lower = append_factors(upper, elbow, t)
-    wrist_pos = elbow_pos + qt.rotate(lower.q, r_l)
+    wrist_pos = elbow_pos + rotate(lower.q, r_l)
     wrist_acc = elbow_acc + point_acceleration(lower, r_l)
     return ArmMotion(upper, lower, elbow_pos, wrist_pos, elbow_acc, wrist_acc)

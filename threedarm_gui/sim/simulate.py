@@ -21,7 +21,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
-from threedarm_gui.sim.arm import ArmMotion, Factor, arm_motion, mirror_axis, mirror_quat
+from threedarm_gui.sim.arm import (
+    ArmMotion,
+    Factor,
+    arm_motion,
+    mirror_axis,
+    mirror_quat,
+    rotate,
+)
 from threedarm_gui.sim.config import SimConfig
 from threedarm_gui.sim.movements import MOVEMENT_STREAM, build_trajectory, shoulder_angles
 from threedarm_gui.sim.sensor_model import (
@@ -138,10 +145,10 @@ class ArmSimulator:
         seg, acc_gb = (m.upper, m.elbow_acc) if sensor == UPPER else (m.lower, m.wrist_acc)
         mount = self._mount[sensor]
         q_gb_s = qt.multiply(seg.q, mount)
-        gyr = qt.rotate(qt.conjugate(mount), seg.omega)
-        acc = qt.rotate(qt.conjugate(q_gb_s), acc_gb - self._g_gb)
+        gyr = rotate(qt.conjugate(mount), seg.omega)
+        acc = rotate(qt.conjugate(q_gb_s), acc_gb - self._g_gb)
         q_enu_s = qt.multiply(self._q_enu_gb, q_gb_s)
-        mag = qt.rotate(qt.conjugate(q_enu_s), self._b_enu)
+        mag = rotate(qt.conjugate(q_enu_s), self._b_enu)
         return IdealReadings(acc, gyr, mag, q_enu_s)
 
     def truth_at(self, t: ArrayLike) -> TruthTrack:
