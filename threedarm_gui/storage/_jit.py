@@ -2,6 +2,8 @@
 
 ``cache=True`` keeps the compiled kernels on disk (beside the module, or in numba's user
 cache when that is read-only), so only the first run after an install pays the compile.
+Where no cache location can be found at all (a frozen app without sources), the kernels
+are compiled on first use in each process instead of failing.
 """
 
 from __future__ import annotations
@@ -16,4 +18,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 def jit(func: F) -> F:
     """Compile ``func`` in nopython mode with an on-disk cache; keeps its type for mypy."""
-    return cast(F, numba.njit(cache=True, nogil=True)(func))
+    try:
+        return cast(F, numba.njit(cache=True, nogil=True)(func))
+    except RuntimeError:  # "cannot cache function …: no locator available"
+        return cast(F, numba.njit(cache=False, nogil=True)(func))
