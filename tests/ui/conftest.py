@@ -3,11 +3,15 @@ GL tests skipped (at test time, once pytest-xvfb has started Xvfb) when no GL is
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 from PySide6.QtCore import QCoreApplication, QSettings, QStandardPaths, Qt
+
+from threedarm_gui.ui.arm_view import ARM_RGBA
 
 # Must happen before pytest-qt creates the QApplication: without it a second GL view in
 # the process draws nothing (pyqtgraph issues #1822, #2008).
@@ -53,3 +57,31 @@ def screens_dir(tmp_path: Path) -> Path:
     d = Path(os.environ.get("THREEDARM_SCREENS", tmp_path / "screens"))
     d.mkdir(parents=True, exist_ok=True)
     return d
+
+
+def _arm_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels close to the arm colour (RGB)."""
+    target = np.array(ARM_RGBA[:3]) * 255
+    return np.all(np.abs(img[..., :3].astype(float) - target) < 40, axis=-1)
+
+
+def _grab_rgb(view: Any, path: Path) -> np.ndarray:
+    """The GL view's framebuffer as (h, w, 3) uint8 RGB, also saved to ``path``."""
+    from PySide6.QtGui import QImage
+
+    img = view.grabFramebuffer()
+    img.save(str(path))
+    img = img.convertToFormat(QImage.Format.Format_RGB888)
+    h, w = img.height(), img.width()
+    buf = np.frombuffer(img.constBits(), dtype=np.uint8, count=img.bytesPerLine() * h)
+    return buf.reshape(h, img.bytesPerLine())[:, : 3 * w].reshape(h, w, 3).copy()
+
+
+@pytest.fixture
+def arm_mask() -> Callable[[np.ndarray], np.ndarray]:
+    return _arm_mask
+
+
+@pytest.fixture
+def grab_rgb() -> Callable[[Any, Path], np.ndarray]:
+    return _grab_rgb

@@ -2,32 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from threedarm_gui.ui.arm_view import ARM_RGBA, BACKGROUND, ArmView, fading_colours, torso_outline
+from threedarm_gui.ui.arm_view import BACKGROUND, ArmView, fading_colours, torso_outline
 
 pytestmark = pytest.mark.gl
-
-
-def arm_mask(img: np.ndarray) -> np.ndarray:
-    """Pixels close to the arm colour (RGB)."""
-    target = np.array(ARM_RGBA[:3]) * 255
-    return np.all(np.abs(img[..., :3].astype(float) - target) < 40, axis=-1)
-
-
-def grab_rgb(view: ArmView, path: Path) -> np.ndarray:
-    img = view.grabFramebuffer()
-    img.save(str(path))
-    from PySide6.QtGui import QImage
-
-    img = img.convertToFormat(QImage.Format.Format_RGB888)
-    h, w = img.height(), img.width()
-    buf = np.frombuffer(img.constBits(), dtype=np.uint8, count=img.bytesPerLine() * h)
-    return buf.reshape(h, img.bytesPerLine())[:, : 3 * w].reshape(h, w, 3).copy()
+Grab = Callable[[Any, Path], np.ndarray]
+Mask = Callable[[np.ndarray], np.ndarray]
 
 
 def test_torso_and_fading_helpers() -> None:
@@ -38,7 +24,9 @@ def test_torso_and_fading_helpers() -> None:
     assert c[0, 3] == 0.0 and c[-1, 3] == 1.0 and np.all(np.diff(c[:, 3]) > 0)
 
 
-def test_front_view_shows_the_arm_where_it_is(gl_ok: None, qtbot: Any, screens_dir: Path) -> None:
+def test_front_view_shows_the_arm_where_it_is(
+    gl_ok: None, qtbot: Any, screens_dir: Path, grab_rgb: Grab, arm_mask: Mask
+) -> None:
     view = ArmView(side="right")
     qtbot.addWidget(view)
     view.resize(640, 480)
@@ -70,7 +58,9 @@ def test_front_view_shows_the_arm_where_it_is(gl_ok: None, qtbot: Any, screens_d
     assert xs2.max() - xs2.min() < w / 10
 
 
-def test_side_and_top_presets_render(gl_ok: None, qtbot: Any, screens_dir: Path) -> None:
+def test_side_and_top_presets_render(
+    gl_ok: None, qtbot: Any, screens_dir: Path, grab_rgb: Grab, arm_mask: Mask
+) -> None:
     view = ArmView(side="right")
     qtbot.addWidget(view)
     view.resize(400, 300)

@@ -18,7 +18,8 @@ from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.storage import read_session
 from threedarm_gui.ui.main_window import MainWindow
 
-TIME_SCALE = 4.0  # session seconds per wall second: the pipeline keeps up with 2×100 Hz × 4
+TIME_SCALE = 3.0  # session seconds per wall second: the pipeline keeps up with 2×100 Hz × 3
+STILL_S = 3.0  # a shorter still pose (simulated person and tracker alike) keeps tests quick
 
 
 @pytest.fixture
@@ -32,7 +33,7 @@ def loop(qapp: Any) -> Iterator[qasync.QEventLoop]:
 
 @pytest.fixture
 def window(qtbot: Any, loop: qasync.QEventLoop, tmp_path: Path) -> Iterator[MainWindow]:
-    w = MainWindow(sim_time_scale=TIME_SCALE)
+    w = MainWindow(sim_time_scale=TIME_SCALE, still_s=STILL_S)
     qtbot.addWidget(w)
     w.set_sessions_folder(tmp_path / "sessions")
     yield w
@@ -149,3 +150,55 @@ def test_errors_reach_the_user(window: MainWindow) -> None:
     assert "Connect sensors" in window.statusBar().currentMessage()
     window.live.worker.error.emit("Tracking stopped: boom")
     assert window.errors[-1] == "Tracking stopped: boom"
+
+
+@pytest.mark.gl
+def test_live_window_screenshot_shows_arm_and_plots(
+    gl_ok: None,
+    window: MainWindow,
+    loop: qasync.QEventLoop,
+    qtbot: Any,
+    screens_dir: Path,
+    grab_rgb: Any,
+    arm_mask: Any,
+) -> None:
+    window.resize(1280, 800)
+    window.show()
+    qtbot.waitExposed(window)
+
+    async def run() -> None:
+        await window.connect_simulated("free")
+        await wait_for(lambda: window.live.worker.phase == "tracking", 30, "calibration")
+        await asyncio.sleep(2.0)
+
+    loop.run_until_complete(asyncio.wait_for(run(), 60))
+    window.grab().save(str(screens_dir / "main_window_live.png"))
+    img = grab_rgb(window.arm_view, screens_dir / "main_window_arm.png")
+    mask = arm_mask(img)
+    assert mask.sum() > 100, "the live arm is drawn"
+    ys, xs = np.nonzero(mask)
+    # The arm hangs from the shoulder, which the view centres: its pixels are near the middle.
+    h, w = mask.shape
+    assert abs(np.median(xs) - w / 2) < w / 3 and abs(np.median(ys) - h / 2) < h / 2
+    # The plots have data.
+    assert len(window.plots.elbow_curves[0].getData()[0]) > 10
+    assert len(window.plots.raw_curves[0].getData()[0]) > 10
+
+
+def test_replay_of_a_threedarm_simulate_session_follows_the_truth(
+    window: MainWindow, loop: qasync.QEventLoop, tmp_path: Path
+) -> None:
+    """A file made by ``threedarm simulate`` (no calibration in its sidecar: aligned mode
+    from its still pose) replays, and the replayed wrist follows the simulated truth."""
+    from threedarm_gui.cli.main import main as cli
+    from threedarm_gui.sim.truth_io import read_truth
+
+    out = tmp_path / "sim" / "test1.csv"
+    out.parent.mkdir()
+    assert cli(["simulate", "--movement", "test1", "--seed", "4", "-o", str(out)]) == 0
+    data = loop.run_until_complete(window.open_session(out))
+    truth = read_truth(out.with_suffix(".truth.csv")).at(data.poses[:, 0])
+    err = np.linalg.norm(data.poses[:, 4:7] - truth.wrist, axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.08, "wrist within 8 cm RMS of the truth"
+    window.replay_bar.slider.setValue(window.replay_bar.STEPS)
+    assert window.replay_t == pytest.approx(data.t_end, abs=0.01)

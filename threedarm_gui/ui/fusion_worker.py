@@ -136,7 +136,7 @@ class FusionWorker(QThread):
                     self.poses.clear()
                     for r in self.raw.values():
                         r.clear()
-                batch = self.queue.drain()
+                batch = self.queue.drain(256)  # small batches: stop and reset stay responsive
                 if not batch:
                     time.sleep(self._poll_s)
                     continue

@@ -156,4 +156,4 @@ class LiveSession(QObject):
         self.stop_recording()
         await self.disconnect_sources()
         self.worker.request_stop()
-        self.worker.wait(2000)  # the worker polls every few ms: this returns at once
+        self.worker.wait(5000)  # it checks for stop between small batches: returns at once

@@ -68,12 +68,15 @@ def default_sessions_folder() -> Path:
 class MainWindow(QMainWindow):
     """The app's window. ``sim_time_scale`` speeds up simulated sensors (tests, benchmarks)."""
 
-    def __init__(self, *, repaint_hz: float = 30.0, sim_time_scale: float = 1.0) -> None:
+    def __init__(
+        self, *, repaint_hz: float = 30.0, sim_time_scale: float = 1.0, still_s: float = 10.0
+    ) -> None:
         super().__init__()
         self.setWindowTitle("3DArm")
         self.resize(1280, 800)
         self.settings = QSettings()
         self.sim_time_scale = sim_time_scale
+        self.still_s = still_s  # aligned calibration: still pose length (s), sim and tracker
         self.sim_arm: SimulatedArm | None = None
         self.demo_movement = "free"  # what the one-click demo's simulated person does
         self.errors: list[str] = []
@@ -100,6 +103,9 @@ class MainWindow(QMainWindow):
 
         self._build_widgets()
         self._build_actions()
+        self.resizeDocks(
+            [self.plots_dock, self.sensors_dock], [520, 360], Qt.Orientation.Horizontal
+        )
         self._default_state = self.saveState()
         self._restore_settings()
         self.refresh_sessions()
@@ -127,10 +133,12 @@ class MainWindow(QMainWindow):
             lambda: self.run_task(self.disconnect_sensors())
         )
         self.sensors_panel.act_requested.connect(self.act)
-        self._dock("Sensors", self.sensors_panel, Qt.DockWidgetArea.LeftDockWidgetArea)
+        self.sensors_dock = self._dock(
+            "Sensors", self.sensors_panel, Qt.DockWidgetArea.LeftDockWidgetArea
+        )
 
         self.plots = PlotsPanel()
-        self._dock("Plots", self.plots, Qt.DockWidgetArea.RightDockWidgetArea)
+        self.plots_dock = self._dock("Plots", self.plots, Qt.DockWidgetArea.RightDockWidgetArea)
 
         rec = QWidget()
         form = QFormLayout(rec)
@@ -309,6 +317,7 @@ class MainWindow(QMainWindow):
             side=str(s.value("side", "right")),
             filter_name=filter_name if filter_name in FILTERS else FILTERS[0],
             calibration=calibration,
+            still_s=self.still_s,
         )
 
     def _on_tracking_settings(self, *_: object) -> None:
@@ -337,7 +346,7 @@ class MainWindow(QMainWindow):
                 lower_length_m=_float(s, "lower_length_m", 0.35),
                 side=str(s.value("side", "right")),
             ),
-            Scenario(movement),
+            Scenario(movement, {"still_s": self.still_s}),
             time_scale=self.sim_time_scale,
         )
         return self.sim_arm
