@@ -75,7 +75,7 @@ def run_record(
     duration_s: float,
     drops: list[tuple[float, str, float]],
 ) -> tuple[subprocess.CompletedProcess[str], Path]:
-    """Run the CLI; ``drops`` = (time after start s, address, down s)."""
+    """Run the CLI; ``drops`` = (s after both stream, address, down s)."""
     bluez.add_imu(UPPER_ID, "imu-upper", driver, rate_hz, clock_offset_s=12.5, drift_ppm=80)
     bluez.add_imu(LOWER_ID, "imu-lower", driver, rate_hz, clock_offset_s=3.0, drift_ppm=-60)
     out = tmp / "session.csv"
@@ -100,11 +100,17 @@ def run_record(
     proc = subprocess.Popen(
         cmd, env=bluez.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
-    t0 = time.monotonic()
     errors: list[BaseException] = []
 
     def dropper() -> None:
         try:
+            # Drop times count from the moment both devices stream (startup time varies).
+            t_end = time.monotonic() + 60
+            while time.monotonic() < t_end and proc.poll() is None:
+                if all(bluez.stats(a)["start_notify"] for a in (UPPER_ID, LOWER_ID)):
+                    break
+                time.sleep(0.05)
+            t0 = time.monotonic()
             for at, address, down in sorted(drops):
                 time.sleep(max(0.0, t0 + at - time.monotonic()))
                 bluez.force_disconnect(address, down)

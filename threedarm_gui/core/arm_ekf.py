@@ -80,7 +80,7 @@ class ArmEkfParams:
 
     gyro_noise_rad_s_sqrt_hz: float = 0.0003
     bias_sigma_rad_s: float = 0.002
-    sigma_quat: float = 0.05
+    sigma_quat: float = 0.02
     sigma_constraint: float = 0.01
     acc_tolerance_m_s2: float = 0.3
     gyr_tolerance_rad_s: float = 1.0
@@ -91,7 +91,7 @@ class ArmEkfParams:
     use_magnetometer: bool = True
     lowpass_hz: float | None = None
     p0: float = 0.01
-    sigma_heading: float = 0.3
+    sigma_heading: float = 3.0
 
     def vector(self, rate_hz: float) -> Array:
         """The flat parameter vector the kernel reads."""
@@ -113,6 +113,7 @@ class ArmEkfParams:
             lp = FirstOrderLowPass.design(self.lowpass_hz, rate_hz)
             v[P_LP_B0], v[P_LP_B1], v[P_LP_A1], v[P_USE_LP] = lp.b0, lp.b1, lp.a1, 1.0
         v[P_P0] = self.p0
+        v[P_SIGMA_H] = self.sigma_heading
         return v
 
 
@@ -364,10 +365,12 @@ def ekf_step(
         acc_l, gyr_l, mag_l, calib[C_S2S_L : C_S2S_L + 4], calib[C_BIAS_L : C_BIAS_L + 3]
     )
     if aux[A_INIT] < 0.5:
-        # Initial state from the first TRIAD solution (thesis App. B had 8 entries for 9 states).
+        # Initial state from the first TRIAD solution (thesis App. B had 8 entries for 9
+        # states), inclination only: recordings start in the calibration pose, whose heading
+        # is GB's by definition and known far better (averaged) than from one noisy sample.
         ident = np.array([1.0, 0.0, 0.0, 0.0])
-        x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, calib, params, 0, False)
-        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb, calib, params, 1, False)
+        x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, calib, params, 0, True)
+        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb, calib, params, 1, True)
         p[:, :] = 0.0
         for i in range(8):
             p[i, i] = params[P_P0]

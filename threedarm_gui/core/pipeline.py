@@ -36,7 +36,11 @@ from threedarm_gui.core.still_pose import align_from_still_pose
 
 Array = NDArray[np.float64]
 
-FILTERS = ("ekf", "ekf-unconstrained")
+#: Live and batch: the constrained EKF and the same EKF without the elbow constraint.
+STREAMING_FILTERS = ("ekf", "ekf-unconstrained")
+#: Batch only: unconstrained per-sensor filters (``core.filters``) for comparison.
+PER_SENSOR_FILTERS = ("3darm", "vqf", "complementary")
+FILTERS = STREAMING_FILTERS + PER_SENSOR_FILTERS
 
 
 @dataclass
@@ -46,7 +50,8 @@ class TrackerConfig:
     ``calibration`` None means the aligned mounting of thesis ch. 3: GB and the gyro biases
     come from the first ``still_s`` seconds, which must be a still pose with the arm down.
     ``filter``: ``ekf`` (constrained, default) or ``ekf-unconstrained`` (same filter without
-    the elbow constraint). ``rate_hz`` is the nominal upper-sensor rate, needed only for the
+    the elbow constraint), live and batch; or, batch only, a per-sensor filter of
+    ``core.filters`` (``3darm``, ``vqf``, ``complementary``) applied to each sensor alone. ``rate_hz`` is the nominal upper-sensor rate, needed only for the
     optional low-pass (estimated from the still pose when None).
     """
 
@@ -268,9 +273,41 @@ def process_session(streams: dict[str, SensorStream], config: TrackerConfig) -> 
     rate = config.rate_hz or _rate_from(
         upper.t[: max(2, int(np.searchsorted(upper.t, upper.t[0] + 2.0)))]
     )
-    runner = _EkfRunner(calib, config.ekf_params(), rate)
-    states = runner.run(pair_streams(upper, lower))
+    paired = pair_streams(upper, lower)
+    if config.filter in PER_SENSOR_FILTERS:
+        states = _per_sensor_states(paired, calib, config, rate)
+    else:
+        states = _EkfRunner(calib, config.ekf_params(), rate).run(paired)
     return _result(upper.t, states, calib)
+
+
+def _per_sensor_states(
+    ps: PairedStreams, calib: BodyCalibration, config: TrackerConfig, rate_hz: float
+) -> Array:
+    """Segment orientations (N, 8) from one unconstrained filter per sensor.
+
+    Aligned mounting: each sensor's orientation relative to its own mean in the still pose
+    (thesis eq. 3.5–3.6, with a Markley mean). Swing calibration: through the calibrated
+    GB frame and sensor-to-segment rotations.
+    """
+    from threedarm_gui.core.filters import make_filter
+
+    out = np.empty((ps.t.shape[0], 8))
+    still = ps.t < ps.t[0] + config.still_s
+    settled = still & (ps.t >= ps.t[0] + config.still_s / 2)
+    sensors = (
+        (ps.gyr_u, ps.acc_u, ps.mag_u, calib.gyro_bias_upper_rad_s, calib.upper_sensor_to_segment),
+        (ps.gyr_l, ps.acc_l, ps.mag_l, calib.gyro_bias_lower_rad_s, calib.lower_sensor_to_segment),
+    )
+    for k, (gyr, acc, mag, bias, s2s) in enumerate(sensors):
+        q_es = make_filter(config.filter, 1.0 / rate_hz, True).run(gyr - bias, acc, mag)
+        if calib.method == "aligned" and config.calibration is None:
+            ref = qt.average(q_es[settled] if settled.any() else q_es[still])
+            q = qt.multiply(qt.conjugate(ref), q_es)
+        else:
+            q = qt.multiply(qt.multiply(qt.conjugate(calib.q_enu_gb), q_es), qt.conjugate(s2s))
+        out[:, 4 * k : 4 * k + 4] = q
+    return out
 
 
 def _result(t: Array, states: Array, calib: BodyCalibration) -> ProcessResult:
@@ -292,6 +329,11 @@ class ArmTracker:
     """Streaming path: feed samples of both sensors in arrival order, get poses back."""
 
     def __init__(self, config: TrackerConfig) -> None:
+        if config.filter not in STREAMING_FILTERS:
+            raise ValueError(
+                f"filter {config.filter!r} runs on files only; live tracking uses "
+                f"{' or '.join(STREAMING_FILTERS)}"
+            )
         self.config = config
         self._pairer = StreamPairer(config.max_wait_s)
         self._calibration = config.calibration
