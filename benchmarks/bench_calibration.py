@@ -204,7 +204,7 @@ def main() -> int:
         firsts = []
         for k in range(args.check_seeds):
             r = calibrate_swing(make(k))
-            first = r.report.first_failure
+            first = r.report.first_failure()
             firsts.append(first.name if first else "accepted")
             hits += (r.ok and not expected) or (first is not None and first.name in expected)
         want = "accepted" if not expected else " or ".join(expected)

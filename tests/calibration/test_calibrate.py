@@ -85,7 +85,7 @@ def test_simulated_violation_is_refused_with_advice(case: str, seed: int) -> Non
     _, streams = sim_swing(seed, **swing)
     r = calibrate_swing(streams)
     assert not r.ok and r.calibration is None
-    first = r.report.first_failure
+    first = r.report.first_failure()
     assert first is not None and first.name in expected, str(r.report)
     with pytest.raises(CalibrationError, match=first.message[:20]):
         r.raise_for_quality()
@@ -95,8 +95,8 @@ def test_swapped_sensors_are_detected_or_corrected() -> None:
     cfg, streams = sim_swing(2)
     swapped = {"upper": streams["lower"], "lower": streams["upper"]}
     r = calibrate_swing(swapped)
-    assert not r.ok and r.report.first_failure is not None
-    assert r.report.first_failure.name == "sensors_order"
+    assert not r.ok and r.report.first_failure() is not None
+    assert r.report.first_failure().name == "sensors_order"
     assert "swapped" in r.reason
     fixed = calibrate_swing(swapped, correct_swap=True)
     assert fixed.ok and fixed.swapped and fixed.calibration is not None
@@ -109,8 +109,8 @@ def test_swapped_sensors_are_detected_or_corrected() -> None:
 
 def test_swing_out_of_the_vertical_plane_is_refused() -> None:
     r = calibrate_swing(Synth(axis_tilt_deg=25.0).streams())
-    assert r.report.first_failure is not None
-    assert r.report.first_failure.name == "swing_plane"
+    assert r.report.first_failure() is not None
+    assert r.report.first_failure().name == "swing_plane"
     assert "coronal" in r.reason
     ok = calibrate_swing(Synth(axis_tilt_deg=8.0).streams())
     assert ok.ok
@@ -118,21 +118,21 @@ def test_swing_out_of_the_vertical_plane_is_refused() -> None:
 
 def test_implausible_length_is_refused() -> None:
     r = calibrate_swing(Synth(upper_length_m=0.6).streams())
-    assert r.report.first_failure is not None
-    assert r.report.first_failure.name == "upper_length_plausible"
+    assert r.report.first_failure() is not None
+    assert r.report.first_failure().name == "upper_length_plausible"
 
 
 def test_data_the_rigid_arm_cannot_explain_is_refused() -> None:
     r = calibrate_swing(Synth(shoulder_shift_m=0.2).streams())  # shoulder shrugs 20 cm
-    assert r.report.first_failure is not None
-    assert r.report.first_failure.name == "fit_residual"
+    assert r.report.first_failure() is not None
+    assert r.report.first_failure().name == "fit_residual"
     assert r.report.by_name("fit_residual").measured > 0.1
 
 
 def test_too_slow_swing_is_refused_for_imprecise_lengths() -> None:
     r = calibrate_swing(Synth(swing_s=12.0).streams())
-    assert r.report.first_failure is not None
-    assert r.report.first_failure.name == "length_precision"
+    assert r.report.first_failure() is not None
+    assert r.report.first_failure().name == "length_precision"
     # …but with the lengths given, the rotations are still fine.
     given = calibrate_swing(Synth(swing_s=12.0).streams(), upper_length_m=0.3, lower_length_m=0.35)
     assert given.ok

@@ -67,7 +67,7 @@ class SwingCalibrationResult:
     """Result of :func:`calibrate_swing`.
 
     ``calibration`` is ``None`` when a check refused it (``ok`` False; the reason is
-    ``report.first_failure.message``). ``swapped``: the streams labelled upper and lower were
+    ``report.first_failure().message``). ``swapped``: the streams labelled upper and lower were
     exchanged (only with ``correct_swap=True``): the caller must exchange them as well.
     """
 
@@ -86,7 +86,7 @@ class SwingCalibrationResult:
     @property
     def reason(self) -> str:
         """The first failure's advice, or an empty string."""
-        first = self.report.first_failure
+        first = self.report.first_failure()
         return first.message if first is not None else ""
 
     def raise_for_quality(self) -> BodyCalibration:

@@ -61,8 +61,8 @@ class QualityReport:
     def ok(self) -> bool:
         return all(c.passed or c.severity != "error" for c in self.checks)
 
-    @property
     def first_failure(self) -> QualityCheck | None:
+        """The first failed error check (its ``message`` is the advice to show), or None."""
         return next((c for c in self.checks if not c.passed and c.severity == "error"), None)
 
     def failed(self) -> list[str]:
