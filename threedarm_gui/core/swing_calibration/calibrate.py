@@ -148,9 +148,8 @@ def _still_checks(
             phases.still_duration_s,
             lim.min_still_s,
             "s",
-            f"The still pose before the swing was too short ({phases.still_duration_s:.1f} s): "
-            + hold
-            + ".",
+            f"The arm did not stay still long enough before the swing "
+            f"({phases.still_duration_s:.1f} s; did you move?): " + hold + ".",
         )
     )
     spread = max(e.still.spread_deg for e in est.values())
