@@ -80,8 +80,8 @@ class ArmEkfParams:
 
     gyro_noise_rad_s_sqrt_hz: float = 0.0003
     bias_sigma_rad_s: float = 0.002
-    sigma_quat: float = 0.02
-    sigma_constraint: float = 0.01
+    sigma_quat: float = 0.005
+    sigma_constraint: float = 0.05
     acc_tolerance_m_s2: float = 0.3
     gyr_tolerance_rad_s: float = 1.0
     mag_norm_tolerance: float = 0.12
