@@ -20,6 +20,7 @@ Output times are strictly increasing per device.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -213,7 +214,9 @@ class ClockAligner:
         step = 1
         if self._new_segment:
             late = arrival_s - self.predict((self._count + 1) * p)
-            step = max(1, 1 + round(late / (p * self._b)))
+            # Latency only ever adds to ``late``: round down (with a margin for jitter of
+            # the envelope itself) so a slow first notification does not skip an index.
+            step = max(1, 1 + math.floor(late / (p * self._b) + 0.3))
         else:
             late = arrival_s - self.predict((self._count + 1) * p)
             if self._fitted:  # before the rate is known a delay may be a rate error
