@@ -1,0 +1,58 @@
+"""Build the one-folder app with PyInstaller and start it headless (slow: minutes)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from threedarm_gui.storage import read_session
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+@pytest.mark.packaging
+@pytest.mark.timeout(1800)
+def test_pyinstaller_build_runs_the_headless_demo(tmp_path: Path) -> None:
+    if shutil.which("pyinstaller", path=str(Path(sys.executable).parent)) is None:
+        pytest.skip("PyInstaller is not installed (it is in the `test` extra)")
+    pyinstaller = str(Path(sys.executable).parent / "pyinstaller")
+    build = subprocess.run(
+        [
+            pyinstaller, "--noconfirm", "--log-level", "WARN",
+            "--distpath", str(tmp_path / "dist"), "--workpath", str(tmp_path / "work"),
+            str(ROOT / "packaging" / "threedarm.spec"),
+        ],
+        cwd=ROOT, capture_output=True, text=True, timeout=1500, check=False,
+    )  # fmt: skip
+    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    app = tmp_path / "dist" / "threedarm" / "threedarm-gui"
+    assert app.is_file()
+
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["QT_QPA_PLATFORM"] = "offscreen"
+    env["HOME"] = str(tmp_path / "home")  # the app's settings and log stay out of the user's
+    rec = tmp_path / "rec"
+    run = subprocess.run(
+        [str(app), "--demo", "--record", str(rec), "--duration", "2", "--time-scale", "4"],
+        capture_output=True, text=True, timeout=300, env=env, check=False,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stdout + run.stderr
+    csv = Path(run.stdout.strip().splitlines()[-1])
+    assert csv.parent == rec and csv.is_file()
+    session = read_session(csv)
+    for sensor in ("upper", "lower"):
+        assert 190 <= len(session.streams[sensor]) <= 202  # 2 s at 100 Hz
+    meta = json.loads(csv.with_suffix(".json").read_text())
+    assert meta["complete"] is True and meta["calibration"]["method"] == "aligned"
+    assert meta["subject_code"] == "DEMO"
+    cli = subprocess.run(
+        [str(app.parent / "threedarm"), "--version"], capture_output=True, text=True, check=False
+    )
+    assert cli.returncode == 0 and "threedarm" in cli.stdout
