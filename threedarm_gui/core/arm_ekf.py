@@ -55,7 +55,9 @@ N_PARAMS = 17
 # r_L(3) elbow_U(3) mag_norm(U, L) dip(U, L)
 C_QGB, C_S2S_U, C_S2S_L, C_BIAS_U, C_BIAS_L = 0, 4, 8, 12, 15
 C_R_U, C_R_L, C_ELBOW, C_MAG_NORM, C_MAG_DIP = 18, 21, 24, 27, 29
-N_CALIB = 31
+# GB as the forearm sensor's magnetometer sees it (its hard iron turns its heading).
+C_QGB_L = 31
+N_CALIB = 35
 
 # Auxiliary state: prev ω_U(3) prev ω_L(3), low-pass x_prev/y_prev for each segment (12),
 # initialised flag, last constraint value, last mag-used flags (2)
@@ -358,6 +360,7 @@ def ekf_step(
     """One EKF cycle in place: predict with the gyros over ``dt`` (s), update with TRIAD and
     the elbow constraint. Inputs are raw sensor-frame readings (m/s², rad/s, µT)."""
     q_enu_gb = calib[C_QGB : C_QGB + 4]
+    q_enu_gb_l = calib[C_QGB_L : C_QGB_L + 4]
     f_u, w_u, m_u = _segment_inputs(
         acc_u, gyr_u, mag_u, calib[C_S2S_U : C_S2S_U + 4], calib[C_BIAS_U : C_BIAS_U + 3]
     )
@@ -370,7 +373,7 @@ def ekf_step(
         # is GB's by definition and known far better (averaged) than from one noisy sample.
         ident = np.array([1.0, 0.0, 0.0, 0.0])
         x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, calib, params, 0, True)
-        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb, calib, params, 1, True)
+        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb_l, calib, params, 1, True)
         p[:, :] = 0.0
         for i in range(8):
             p[i, i] = params[P_P0]
@@ -438,13 +441,14 @@ def ekf_step(
         inflate = 1.0 + dev * dev + rate * rate
         # Inclination from the accelerometer (fast), heading from the magnetometer (slow:
         # uncalibrated hard iron and disturbances make it the less reliable direction).
-        z, _ = _measure(fk, mk, x[4 * k : 4 * k + 4], q_enu_gb, calib, params, k, True)
+        qg = q_enu_gb if k == 0 else q_enu_gb_l
+        z, _ = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, calib, params, k, True)
         r = params[P_SIGMA_Q] ** 2 * inflate
         for i in range(4):
             jac = np.zeros(8)
             jac[4 * k + i] = 1.0
             _scalar_update(x, p, jac, z[i] - x[4 * k + i], r)
-        z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], q_enu_gb, calib, params, k, False)
+        z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, calib, params, k, False)
         aux[A_MAG_U + k] = 1.0 if used else 0.0
         if used:
             r = params[P_SIGMA_H] ** 2 * inflate
@@ -493,12 +497,17 @@ def ekf_run(
 
 
 def calibration_vector(calib: object) -> Array:
+    from threedarm_gui.core import quaternion as qt
+
     """Flatten a :class:`~threedarm_gui.core.body_calibration.BodyCalibration` for the kernel."""
     from threedarm_gui.core.body_calibration import BodyCalibration
 
     assert isinstance(calib, BodyCalibration)
     v = np.zeros(N_CALIB)
     v[C_QGB : C_QGB + 4] = calib.q_enu_gb
+    v[C_QGB_L : C_QGB_L + 4] = qt.multiply(
+        qt.from_axis_angle([0.0, 0.0, 1.0], calib.lower_heading_offset_rad), calib.q_enu_gb
+    )
     v[C_S2S_U : C_S2S_U + 4] = calib.upper_sensor_to_segment
     v[C_S2S_L : C_S2S_L + 4] = calib.lower_sensor_to_segment
     v[C_BIAS_U : C_BIAS_U + 3] = calib.gyro_bias_upper_rad_s

@@ -58,6 +58,9 @@ class BodyCalibration:
     mag_norm_lower_uT: float = float("nan")
     mag_dip_upper_rad: float = float("nan")
     mag_dip_lower_rad: float = float("nan")
+    #: How much further east (rad, about ENU z) the forearm sensor's magnetometer puts GB
+    #: than the upper sensor's: their hard iron differs, so each sees its own north.
+    lower_heading_offset_rad: float = 0.0
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
@@ -95,6 +98,7 @@ class BodyCalibration:
             "gyro_bias_lower_rad_s": [float(v) for v in self.gyro_bias_lower_rad_s],
             "upper_sensor_offset_m": [float(v) for v in self.upper_offset],
             "lower_sensor_offset_m": [float(v) for v in self.lower_offset],
+            "lower_heading_offset_deg": math.degrees(self.lower_heading_offset_rad),
         }
         for sensor in ("upper", "lower"):
             norm = float(getattr(self, f"mag_norm_{sensor}_uT"))
@@ -129,6 +133,9 @@ class BodyCalibration:
                 mag_norm_lower_uT=float(d.get("mag_norm_lower_uT", math.nan)),
                 mag_dip_upper_rad=math.radians(float(d.get("mag_dip_upper_deg", math.nan))),
                 mag_dip_lower_rad=math.radians(float(d.get("mag_dip_lower_deg", math.nan))),
+                lower_heading_offset_rad=math.radians(
+                    float(d.get("lower_heading_offset_deg", 0.0))
+                ),
             )
         except KeyError as exc:
             raise ValueError(f"calibration is missing the field {exc.args[0]!r}") from None

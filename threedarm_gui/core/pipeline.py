@@ -51,7 +51,8 @@ class TrackerConfig:
     come from the first ``still_s`` seconds, which must be a still pose with the arm down.
     ``filter``: ``ekf`` (constrained, default) or ``ekf-unconstrained`` (same filter without
     the elbow constraint), live and batch; or, batch only, a per-sensor filter of
-    ``core.filters`` (``3darm``, ``vqf``, ``complementary``) applied to each sensor alone. ``rate_hz`` is the nominal upper-sensor rate, needed only for the
+    ``core.filters`` (``3darm``, ``vqf``, ``complementary``) applied to each sensor alone.
+    ``rate_hz`` is the nominal upper-sensor rate, needed only for the
     optional low-pass (estimated from the still pose when None).
     """
 

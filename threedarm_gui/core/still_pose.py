@@ -71,6 +71,19 @@ def still_stats(stream: SensorStream, t0: float, t1: float, name: str) -> StillP
     return StillPoseStats(q, gyr.mean(axis=0), g_std, a_std, mnorm, dip, n)
 
 
+def heading_and_tilt(q_enu_sensor: Array) -> tuple[float, Array]:
+    """Split ``q_ENU_sensor = Rz(heading) ⊗ q_tilt``: heading (rad about up) and the tilt
+    quaternion that levels the sensor frame (the shortest arc taking its up axis to z)."""
+    up_s = qt.rotate(qt.conjugate(q_enu_sensor), [0.0, 0.0, 1.0])
+    axis = np.cross(up_s, [0.0, 0.0, 1.0])
+    s = float(np.linalg.norm(axis))
+    angle = math.atan2(s, float(up_s[2]))
+    q_tilt = qt.IDENTITY.copy() if s < 1e-12 else qt.from_axis_angle(axis, angle)
+    q_z = qt.multiply(q_enu_sensor, qt.conjugate(q_tilt))
+    heading = 2.0 * math.atan2(float(q_z[3]), float(q_z[0]))
+    return heading, q_tilt
+
+
 def align_from_still_pose(
     streams: dict[str, SensorStream],
     *,
@@ -87,10 +100,15 @@ def align_from_still_pose(
     t0 = min(float(streams[UPPER].t[0]), float(streams[LOWER].t[0]))
     su = still_stats(streams[UPPER], t0, t0 + still_s, UPPER)
     sl = still_stats(streams[LOWER], t0, t0 + still_s, LOWER)
-    q_enu_gb = su.q_enu_sensor
-    # At the still pose q_GB_seg = I, so sensor_to_segment = q_enu_gb* ⊗ q_ENU_sensor.
-    s2s_u = qt.normalize(qt.multiply(qt.conjugate(q_enu_gb), su.q_enu_sensor))
-    s2s_l = qt.normalize(qt.multiply(qt.conjugate(q_enu_gb), sl.q_enu_sensor))
+    # GB: z up (gravity), x the upper sensor's x made horizontal. Each sensor's tilt is its
+    # sensor-to-segment rotation; the heading of the aligned sensors is shared, and the
+    # difference of their magnetic headings is the forearm sensor's hard-iron offset (the
+    # thesis's per-sensor mean turned it into a wrong mounting of up to ~20°).
+    head_u, tilt_u = heading_and_tilt(su.q_enu_sensor)
+    head_l, tilt_l = heading_and_tilt(sl.q_enu_sensor)
+    q_enu_gb = qt.from_axis_angle([0.0, 0.0, 1.0], head_u)
+    s2s_u, s2s_l = tilt_u, tilt_l
+    offset = math.remainder(head_l - head_u, 2 * math.pi)
     return BodyCalibration(
         q_enu_gb=q_enu_gb,
         upper_sensor_to_segment=s2s_u,
@@ -105,4 +123,5 @@ def align_from_still_pose(
         mag_norm_lower_uT=sl.mag_norm_uT,
         mag_dip_upper_rad=su.mag_dip_rad,
         mag_dip_lower_rad=sl.mag_dip_rad,
+        lower_heading_offset_rad=offset,
     )
