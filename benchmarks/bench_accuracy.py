@@ -37,8 +37,14 @@ def cases(quick: bool) -> list[tuple[str, SimConfig]]:
         ("test3", SimConfig(movement=MovementSpec(kind="test3"))),
         ("free 60 s", SimConfig(movement=MovementSpec(kind="free"), duration_s=70.0)),
         ("flexpron 60 s", SimConfig(movement=MovementSpec(kind="flexpron"), duration_s=70.0)),
-        ("free, magnet", SimConfig(movement=MovementSpec(kind="free"), duration_s=100.0, sensors=dist)),
-        (f"free {long_s / 60:.0f} min", SimConfig(movement=MovementSpec(kind="free"), duration_s=long_s)),
+        (
+            "free, magnet",
+            SimConfig(movement=MovementSpec(kind="free"), duration_s=100.0, sensors=dist),
+        ),
+        (
+            f"free {long_s / 60:.0f} min",
+            SimConfig(movement=MovementSpec(kind="free"), duration_s=long_s),
+        ),
     ]
 
 
