@@ -147,3 +147,23 @@ def test_the_real_simulator_streams_physical_samples() -> None:
     # Still pose, arm down, sensor aligned: the accelerometer reads about +g overall.
     acc = got["upper"][50].acc
     assert 9.0 < sum(a * a for a in acc) ** 0.5 < 10.6
+
+
+def test_changing_the_time_scale_keeps_the_session_clock_continuous() -> None:
+    now = [100.0]
+    arm = SimulatedArm(
+        SimSettings(rate_hz=100.0),
+        clock=lambda: now[0],
+        autorun=False,
+        simulator_factory=lambda s, sc: CountingSim(s, sc),
+    )
+    got: dict[str, list[ImuSample]] = {}
+    asyncio.run(_connect(arm, got))
+    now[0] = 102.0
+    assert arm.now_s() == pytest.approx(2.0)
+    arm.time_scale = 5.0
+    assert arm.now_s() == pytest.approx(2.0)
+    now[0] = 103.0
+    assert arm.now_s() == pytest.approx(7.0)
+    with pytest.raises(ValueError):
+        arm.time_scale = 0.0

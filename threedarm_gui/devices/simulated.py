@@ -133,7 +133,7 @@ class SimulatedArm:
         if time_scale <= 0:
             raise ValueError(f"time_scale must be positive, got {time_scale}")
         self.settings = settings or SimSettings()
-        self.time_scale = time_scale
+        self._time_scale = time_scale
         self._clock = clock
         self._tick_s = tick_s
         self._autorun = autorun
@@ -148,6 +148,20 @@ class SimulatedArm:
         self.sources: dict[str, SimulatedSource] = {
             name: SimulatedSource(self, name) for name in (UPPER, LOWER)
         }
+
+    @property
+    def time_scale(self) -> float:
+        """Session seconds per wall-clock second."""
+        return self._time_scale
+
+    @time_scale.setter
+    def time_scale(self, value: float) -> None:
+        if value <= 0:
+            raise ValueError(f"time_scale must be positive, got {value}")
+        if self._t0_wall is not None:  # keep the session clock continuous
+            now = self.now_s()
+            self._t0_wall = self._clock() - now / value
+        self._time_scale = value
 
     # -- scenario -----------------------------------------------------------------------
     @property
@@ -181,7 +195,7 @@ class SimulatedArm:
         """Current session time from the wall clock (s)."""
         if self._t0_wall is None:
             return self._t_session
-        return (self._clock() - self._t0_wall) * self.time_scale
+        return (self._clock() - self._t0_wall) * self._time_scale
 
     def pump(self, t_session_s: float | None = None) -> int:
         """Produce and deliver every sample up to ``t_session_s`` (default: now); returns
@@ -203,7 +217,7 @@ class SimulatedArm:
     def _source_started(self) -> None:
         self._ensure_sim()
         if self._t0_wall is None:
-            self._t0_wall = self._clock() - self._t_session / self.time_scale
+            self._t0_wall = self._clock() - self._t_session / self._time_scale
         if self._autorun and self._task is None:
             self._task = asyncio.get_running_loop().create_task(self._run())
 

@@ -10,6 +10,9 @@ Needs ``Qt.AA_ShareOpenGLContexts`` set before the ``QApplication`` (see ``app.p
 
 from __future__ import annotations
 
+import time
+from collections import deque
+
 import numpy as np
 import pyqtgraph.opengl as gl
 from numpy.typing import NDArray
@@ -83,6 +86,10 @@ class ArmView(gl.GLViewWidget):  # type: ignore[misc]
         self.setBackgroundColor(BACKGROUND)
         self.setMinimumSize(320, 240)
         self._side = side
+        self.paint_count = 0  # GL frames drawn (benchmark: frames/s)
+        #: perf_counter time at which the newest shown sample reached the app, or None
+        self.stamp: float | None = None
+        self.latencies_s: deque[float] = deque(maxlen=100_000)  # sample-to-screen, s
         grid = gl.GLGridItem()
         grid.setSize(2.0, 2.0)
         grid.setSpacing(0.1, 0.1)
@@ -126,6 +133,13 @@ class ArmView(gl.GLViewWidget):  # type: ignore[misc]
         self.addItem(self.joints)
         self.set_pose(np.array([0.0, 0.0, -0.30]), np.array([0.0, 0.0, -0.65]))
         self.set_preset("front")
+
+    def paintGL(self, *args: object, **kwargs: object) -> None:
+        super().paintGL(*args, **kwargs)
+        self.paint_count += 1
+        if self.stamp is not None:
+            self.latencies_s.append(time.perf_counter() - self.stamp)
+            self.stamp = None
 
     @property
     def side(self) -> str:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from collections import deque
 from collections.abc import Coroutine
 from pathlib import Path
 from typing import Any
@@ -80,7 +79,6 @@ class MainWindow(QMainWindow):
         self.sim_arm: SimulatedArm | None = None
         self.demo_movement = "free"  # what the one-click demo's simulated person does
         self.errors: list[str] = []
-        self.latencies_s: deque[float] = deque(maxlen=100_000)
         self.frames = 0
         self._tasks: set[asyncio.Task[Any]] = set()
         self._discovery: Discovery | None = None
@@ -588,7 +586,7 @@ class MainWindow(QMainWindow):
         raw = {k: r.latest(n) for k, r in w.raw.items()}
         self.plots.show_data(raw, poses)
         if len(poses):
-            self.latencies_s.append(time.perf_counter() - float(poses[-1, -1]))
+            self.arm_view.stamp = float(poses[-1, -1])  # latency measured when painted
         self.frames += 1
 
     def update_status(self) -> None:
