@@ -298,6 +298,44 @@ def _scalar_update(x: Array, p: Array, jac: Array, innov: float, r: float) -> No
 
 
 @numba.njit(cache=True)
+def _unit_update(x: Array, p: Array, idx: int, innov: float, r: float) -> None:
+    """Scalar update with ``H = e_idx`` (a measured state component), allocation-free."""
+    s = p[idx, idx] + r
+    for i in range(8):
+        x[i] += p[i, idx] / s * innov
+    # P ← P − P[:, idx] P[idx, :] / s, using the old column (symmetric P).
+    col = np.empty(8)
+    for i in range(8):
+        col[i] = p[i, idx]
+    for i in range(8):
+        ki = col[i] / s
+        for j in range(8):
+            p[i, j] -= ki * col[j]
+
+
+@numba.njit(cache=True)
+def _predict_covariance(p: Array, fu: Array, fl: Array, q: Array) -> None:
+    """``P ← F P Fᵀ + Q`` for block-diagonal ``F = diag(fu, fl)`` (4×4 blocks), in place."""
+    t = np.empty((8, 8))
+    for i in range(8):
+        b = 0 if i < 4 else 4
+        f = fu if i < 4 else fl
+        for j in range(8):
+            acc = 0.0
+            for k in range(4):
+                acc += f[i - b, k] * p[b + k, j]
+            t[i, j] = acc
+    for i in range(8):
+        for j in range(8):
+            b = 0 if j < 4 else 4
+            f = fu if j < 4 else fl
+            acc = 0.0
+            for k in range(4):
+                acc += t[i, b + k] * f[j - b, k]
+            p[i, j] = acc + q[i, j]
+
+
+@numba.njit(cache=True)
 def _segment_inputs(
     acc: Array, gyr: Array, mag: Array, s2s: Array, bias: Array
 ) -> tuple[Array, Array, Array]:
@@ -388,15 +426,17 @@ def ekf_step(
         return
 
     # ---- predict: q ← q ⊗ exp(½ω dt), P ← F P Fᵀ + Q
-    f = transition_matrix(w_u, w_l, dt)
-    x[:] = f @ x
+    fu = _right_mult_matrix(_expq(w_u, dt))
+    fl = _right_mult_matrix(_expq(w_l, dt))
+    x[:4] = fu @ x[:4]
+    x[4:] = fl @ x[4:]
     sig_theta = params[P_GYRO_NOISE] ** 2 * dt + (params[P_BIAS_SIGMA] * dt) ** 2
     q = np.zeros((8, 8))
     xi_u = _xi(x[:4])
     xi_l = _xi(x[4:])
     q[:4, :4] = 0.25 * sig_theta * (xi_u @ xi_u.T)
     q[4:, 4:] = 0.25 * sig_theta * (xi_l @ xi_l.T)
-    p[:, :] = f @ p @ f.T + q
+    _predict_covariance(p, fu, fl, q)
 
     # ---- remove the arm's own acceleration from the accelerometers (fixed shoulder pivot)
     if params[P_COMPENSATE] > 0.5 and dt > 0.0:
@@ -445,17 +485,13 @@ def ekf_step(
         z, _ = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, calib, params, k, True)
         r = params[P_SIGMA_Q] ** 2 * inflate
         for i in range(4):
-            jac = np.zeros(8)
-            jac[4 * k + i] = 1.0
-            _scalar_update(x, p, jac, z[i] - x[4 * k + i], r)
+            _unit_update(x, p, 4 * k + i, z[i] - x[4 * k + i], r)
         z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, calib, params, k, False)
         aux[A_MAG_U + k] = 1.0 if used else 0.0
         if used:
             r = params[P_SIGMA_H] ** 2 * inflate
             for i in range(4):
-                jac = np.zeros(8)
-                jac[4 * k + i] = 1.0
-                _scalar_update(x, p, jac, z[i] - x[4 * k + i], r)
+                _unit_update(x, p, 4 * k + i, z[i] - x[4 * k + i], r)
 
     # ---- elbow constraint Y_U · Z_L = 0 as a pseudo-measurement
     if params[P_USE_CONSTRAINT] > 0.5:
