@@ -163,6 +163,16 @@ class SimulatedArm:
             self._t0_wall = self._clock() - now / value
         self._time_scale = value
 
+    @property
+    def simulator_factory(self) -> SimulatorFactory:
+        """Builds the simulator of each scenario (the calibration wizard installs one that
+        also acts out swapped sensors and an out-of-plane swing); used from the next act."""
+        return self._factory
+
+    @simulator_factory.setter
+    def simulator_factory(self, factory: SimulatorFactory) -> None:
+        self._factory = factory
+
     # -- scenario -----------------------------------------------------------------------
     @property
     def scenario(self) -> Scenario:
