@@ -1,0 +1,196 @@
+"""Elbow joint axes from the two gyroscopes (2-DoF joint-axis estimation after Seel et al.).
+
+The elbow is a 2-DoF joint: flexion about an axis ``j1`` fixed in the upper arm, then
+pronation about an axis ``j2`` fixed in the forearm (its long axis). With ``R_UL(t)`` the
+orientation of the lower sensor relative to the upper sensor (takes lower-sensor vectors to
+upper-sensor vectors), the relative angular velocity in upper-sensor axes is
+
+    ω_rel = R_UL·ω_L − ω_U = ḟ·j1 + ṗ·R_UL·j2,
+
+so it lies in the plane spanned by ``j1`` and ``R_UL·j2`` (for a hinge, ṗ = 0, it is parallel
+to ``j1``: the constraint |ω_U × j1| = |ω_L × j2| of Seel et al. 2012). The axes are fitted by
+robust least squares of the distance of ω_rel from that plane,
+
+    e(t) = ω_rel · n̂(t),   n = j1 × R_UL·j2,
+
+with a prior on ``j2`` (the forearm's long axis, known from the still pose) that keeps it
+defined when the forearm does not pronate. ``R_UL(t)`` comes from integrating both
+bias-corrected gyroscopes from a moment with a known relative orientation (the arm hanging in
+the calibration pose); gyro drift over a minute is a fraction of a degree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.swing_calibration.phases import integrate_gyro
+from threedarm_gui.core.swing_calibration.signals import CalibrationError, moving_average
+
+Array = NDArray[np.float64]
+
+#: Samples whose |ω_rel| is below this (rad/s) carry only noise about the axes.
+MIN_RELATIVE_RATE_RAD_S = 0.15
+#: Smoothing of the gyroscopes before the fit (s): noise down, joint motion kept.
+SMOOTH_S = 0.05
+#: Prior standard deviation of j2 about the still-pose forearm axis (rad).
+J2_PRIOR_RAD = math.radians(3.0)
+
+
+@dataclass(frozen=True)
+class JointAxisFit:
+    """Fitted elbow axes and what the motion said about them.
+
+    ``j1_upper`` (3,) unit flexion axis in upper-sensor axes; ``j2_lower`` (3,) unit
+    pronation axis in lower-sensor axes; ``j1_cov`` (3, 3) covariance of ``j1_upper``;
+    ``residual_rms_rad_s`` RMS of e(t) over the samples used, ``signal_rms_rad_s`` RMS of
+    |ω_rel| over them; ``flexion_range_deg`` / ``pronation_range_deg`` the range of the
+    integrated joint angles; ``flexion_rms_rad_s`` RMS flexion rate; ``n`` samples used.
+    """
+
+    j1_upper: Array
+    j2_lower: Array
+    j1_cov: Array
+    residual_rms_rad_s: float
+    signal_rms_rad_s: float
+    flexion_range_deg: float
+    pronation_range_deg: float
+    flexion_rms_rad_s: float
+    n: int
+
+    @property
+    def relative_residual(self) -> float:
+        """Residual over signal (0 for data that fit the 2-DoF joint exactly)."""
+        return self.residual_rms_rad_s / max(self.signal_rms_rad_s, 1e-9)
+
+
+def relative_orientation(gyr_upper: Array, gyr_lower: Array, dt: float, q_ul0: Array) -> Array:
+    """q_UL(t) (N, 4): lower-sensor to upper-sensor rotation from bias-corrected rates.
+
+    ``gyr_upper`` / ``gyr_lower`` (N, 3) rad/s on one grid of step ``dt`` s; ``q_ul0`` (4,)
+    the relative orientation at sample 0. q_UL(t) = q_WU(t)* ⊗ q_UL0 ⊗ q_L0L(t) with W the
+    upper sensor's frame at sample 0.
+    """
+    q_wu = integrate_gyro(gyr_upper, dt)
+    q_l0l = integrate_gyro(gyr_lower, dt)
+    out: Array = qt.normalize(
+        qt.multiply(qt.conjugate(q_wu), qt.multiply(np.asarray(q_ul0, dtype=np.float64), q_l0l))
+    )
+    return out
+
+
+def _tangent_basis(v: Array) -> Array:
+    """Two orthonormal columns (3, 2) perpendicular to unit ``v``."""
+    helper = np.eye(3)[int(np.argmin(np.abs(v)))]
+    e1 = np.cross(v, helper)
+    e1 /= np.linalg.norm(e1)
+    out: Array = np.stack([e1, np.cross(v, e1)], axis=1)
+    return out
+
+
+def _unit(v: Array) -> Array:
+    out: Array = v / np.linalg.norm(v)
+    return out
+
+
+def joint_rates(omega_rel: Array, j1: Array, j2_in_upper: Array) -> tuple[Array, Array]:
+    """Flexion and pronation rates (N,) rad/s: ω_rel ≈ ḟ·j1 + ṗ·(R_UL j2), least squares."""
+    c = np.einsum("ni,i->n", j2_in_upper, j1)
+    a1 = omega_rel @ j1
+    a2 = np.einsum("ni,ni->n", omega_rel, j2_in_upper)
+    det = np.maximum(1.0 - c**2, 1e-6)
+    return (a1 - c * a2) / det, (a2 - c * a1) / det
+
+
+def fit_elbow_axes(
+    gyr_upper: Array,
+    gyr_lower: Array,
+    q_ul: Array,
+    dt: float,
+    j1_init: Array,
+    j2_init: Array,
+    *,
+    huber_rad_s: float = 0.05,
+) -> JointAxisFit:
+    """Fit ``j1`` (upper-sensor axes) and ``j2`` (lower-sensor axes) to the relative rates.
+
+    ``gyr_upper`` / ``gyr_lower`` (N, 3) bias-corrected rad/s and ``q_ul`` (N, 4) the relative
+    orientation (see :func:`relative_orientation`), all on one grid of step ``dt``;
+    ``j1_init`` (3,) the flexion axis expected from the calibration (the upper segment's y
+    axis), ``j2_init`` (3,) the forearm's long axis from the still pose (also the prior).
+    Raises :class:`CalibrationError` when too few samples show elbow motion.
+    """
+    n_smooth = max(1, round(SMOOTH_S / dt))
+    w_u = moving_average(gyr_upper, n_smooth)
+    w_l = moving_average(gyr_lower, n_smooth)
+    omega_rel = qt.rotate(q_ul, w_l) - w_u
+    rate = np.linalg.norm(omega_rel, axis=1)
+    use = rate > MIN_RELATIVE_RATE_RAD_S
+    if np.count_nonzero(use) < 50:
+        raise CalibrationError(
+            "not enough elbow motion to find the elbow axis: bend and straighten the elbow a "
+            "few times"
+        )
+    w_rel, q_use = omega_rel[use], q_ul[use]
+    j1_0, j2_0 = _unit(np.asarray(j1_init, float)), _unit(np.asarray(j2_init, float))
+    b1, b2 = _tangent_basis(j1_0), _tangent_basis(j2_0)
+    # Neighbouring samples are correlated by the smoothing and the motion: one independent
+    # sample per 0.1 s. The prior weighs a J2_PRIOR_RAD tilt like one noise-sized residual
+    # of such an independent sample.
+    n_corr = max(1, round(0.1 / dt))
+    prior_w = huber_rad_s * math.sqrt(n_corr) / J2_PRIOR_RAD
+
+    def axes(p: Array) -> tuple[Array, Array]:
+        return _unit(j1_0 + b1 @ p[:2]), _unit(j2_0 + b2 @ p[2:])
+
+    def plane_distance(p: Array) -> Array:
+        j1, j2 = axes(p)
+        n = np.cross(j1, qt.rotate(q_use, np.broadcast_to(j2, w_rel.shape)))
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+        out: Array = np.einsum("ni,ni->n", w_rel, n)
+        return out
+
+    # Huber by iteratively reweighted least squares (the prior stays quadratic).
+    sqrt_w = np.ones(len(w_rel))
+    x = np.zeros(4)
+    for _ in range(3):
+
+        def residuals(p: Array, sw: Array = sqrt_w) -> Array:
+            return np.concatenate([sw * plane_distance(p), prior_w * p[2:]])
+
+        sol = least_squares(residuals, x, x_scale=0.1)
+        x = sol.x
+        a = np.abs(plane_distance(x))
+        sqrt_w = np.sqrt(np.where(a <= huber_rad_s, 1.0, huber_rad_s / np.maximum(a, 1e-12)))
+    j1, j2 = axes(x)
+    if j1 @ j1_0 < 0.0:  # an axis has no sign; keep the expected one
+        j1 = -j1
+    e = plane_distance(x)
+    # Covariance of j1 from the Gauss-Newton normal matrix (correlated samples as above).
+    jac = np.asarray(sol.jac)
+    sigma2 = n_corr * float(np.sum(e**2)) / max(len(e) - 4, 1)
+    try:
+        cov_p = sigma2 * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        cov_p = np.full((4, 4), np.inf)
+    j1_cov = b1 @ cov_p[:2, :2] @ b1.T
+    j2_up = qt.rotate(q_ul, np.broadcast_to(j2, omega_rel.shape))
+    flex_rate, pron_rate = joint_rates(omega_rel, j1, j2_up)
+    flex = np.cumsum(flex_rate) * dt
+    pron = np.cumsum(pron_rate) * dt
+    return JointAxisFit(
+        j1_upper=j1,
+        j2_lower=j2,
+        j1_cov=j1_cov,
+        residual_rms_rad_s=float(np.sqrt(np.mean(e**2))),
+        signal_rms_rad_s=float(np.sqrt(np.mean(rate[use] ** 2))),
+        flexion_range_deg=float(np.degrees(np.ptp(flex))),
+        pronation_range_deg=float(np.degrees(np.ptp(pron))),
+        flexion_rms_rad_s=float(np.sqrt(np.mean(flex_rate**2))),
+        n=int(np.count_nonzero(use)),
+    )
