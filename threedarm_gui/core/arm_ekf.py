@@ -49,7 +49,8 @@ GRAVITY_M_S2 = 9.81
 P_GYRO_NOISE, P_BIAS_SIGMA, P_SIGMA_Q, P_SIGMA_C, P_ACC_TOL, P_GYR_TOL = range(6)
 P_MAG_NORM_TOL, P_MAG_DIP_TOL, P_USE_CONSTRAINT, P_COMPENSATE, P_USE_MAG = range(6, 11)
 P_LP_B0, P_LP_B1, P_LP_A1, P_USE_LP, P_P0, P_SIGMA_H = range(11, 17)
-N_PARAMS = 17
+P_HI_TAU, P_HI_EXCITATION, P_USE_HI = range(17, 20)
+N_PARAMS = 20
 
 # Calibration vector layout: q_enu_gb(4) s2s_U(4) s2s_L(4) bias_U(3) bias_L(3) r_U(3)
 # r_L(3) elbow_U(3) mag_norm(U, L) dip(U, L)
@@ -57,13 +58,20 @@ C_QGB, C_S2S_U, C_S2S_L, C_BIAS_U, C_BIAS_L = 0, 4, 8, 12, 15
 C_R_U, C_R_L, C_ELBOW, C_MAG_NORM, C_MAG_DIP = 18, 21, 24, 27, 29
 # GB as the forearm sensor's magnetometer sees it (its hard iron turns its heading).
 C_QGB_L = 31
-N_CALIB = 35
+# Still-pose mean specific force and field of each sensor (sensor axes), and whether known.
+C_STILL_F, C_STILL_M, C_HAS_STILL = 35, 41, 47
+N_CALIB = 48
 
 # Auxiliary state: prev ω_U(3) prev ω_L(3), low-pass x_prev/y_prev for each segment (12),
 # initialised flag, last constraint value, last mag-used flags (2)
 A_PREV_W_U, A_PREV_W_L, A_LP = 0, 3, 6
 A_INIT, A_CONSTRAINT, A_MAG_U, A_MAG_L = 18, 19, 20, 21
-N_AUX = 22
+# Magnetic references each sensor uses, updated as its hard iron becomes known: GB as the
+# sensor's magnetometer sees it (4 each), field norm and dip (1 each), hard iron (3 each),
+# and the sphere-fit normal equations (4×4 + 4 each), a step counter.
+A_QGB, A_REF_NORM, A_REF_DIP, A_HARD_IRON = 22, 30, 32, 34
+A_FIT_S, A_FIT_G, A_FIT_COUNT, A_HI_VALID = 40, 72, 80, 81
+N_AUX = 83
 
 
 @dataclass(frozen=True)
@@ -93,7 +101,10 @@ class ArmEkfParams:
     use_magnetometer: bool = True
     lowpass_hz: float | None = None
     p0: float = 0.01
-    sigma_heading: float = 3.0
+    sigma_heading: float = 0.01
+    estimate_hard_iron: bool = True
+    hard_iron_tau_s: float = 120.0
+    hard_iron_min_spread: float = 0.2
 
     def vector(self, rate_hz: float) -> Array:
         """The flat parameter vector the kernel reads."""
@@ -116,6 +127,9 @@ class ArmEkfParams:
             v[P_LP_B0], v[P_LP_B1], v[P_LP_A1], v[P_USE_LP] = lp.b0, lp.b1, lp.a1, 1.0
         v[P_P0] = self.p0
         v[P_SIGMA_H] = self.sigma_heading
+        v[P_HI_TAU] = self.hard_iron_tau_s
+        v[P_HI_EXCITATION] = self.hard_iron_min_spread
+        v[P_USE_HI] = float(self.estimate_hard_iron)
         return v
 
 
@@ -349,7 +363,7 @@ def _measure(
     m: Array,
     q_pred_gb: Array,
     q_enu_gb: Array,
-    calib: Array,
+    aux: Array,
     params: Array,
     k: int,
     tilt_only: bool,
@@ -359,13 +373,13 @@ def _measure(
     replaces the field by the predicted one, so the measurement carries inclination only."""
     use_mag = params[P_USE_MAG] > 0.5 and not tilt_only
     mnorm = _norm3(m)
-    ref_norm = calib[C_MAG_NORM + k]
+    ref_norm = aux[A_REF_NORM + k]
     if use_mag and ref_norm > 0.0:
         up = f / _norm3(f)
         dip = math.asin(max(-1.0, min(1.0, -(m[0] * up[0] + m[1] * up[1] + m[2] * up[2]) / mnorm)))
         if (
             abs(mnorm / ref_norm - 1.0) > params[P_MAG_NORM_TOL]
-            or abs(dip - calib[C_MAG_DIP + k]) > params[P_MAG_DIP_TOL]
+            or abs(dip - aux[A_REF_DIP + k]) > params[P_MAG_DIP_TOL]
         ):
             use_mag = False
     q_enu_seg_pred = _qmul(q_enu_gb, q_pred_gb)
@@ -378,6 +392,69 @@ def _measure(
     if z[0] * q_pred_gb[0] + z[1] * q_pred_gb[1] + z[2] * q_pred_gb[2] + z[3] * q_pred_gb[3] < 0:
         z = -z
     return z, use_mag
+
+
+@numba.njit(cache=True)
+def _hard_iron_accumulate(aux: Array, params: Array, dt: float, m: Array, k: int) -> None:
+    """Add one field reading ``m`` (µT, sensor axes) of sensor ``k`` to its sphere fit.
+
+    ``|m|² = 2 m·h + c`` is linear in the hard iron ``h`` and ``c``; the normal equations
+    decay with time constant ``hard_iron_tau_s`` so the estimate follows slow changes.
+    """
+    lam = math.exp(-dt / params[P_HI_TAU])
+    s0 = A_FIT_S + 16 * k
+    g0 = A_FIT_G + 4 * k
+    phi = np.array([2.0 * m[0], 2.0 * m[1], 2.0 * m[2], 1.0])
+    y = m[0] * m[0] + m[1] * m[1] + m[2] * m[2]
+    for i in range(4):
+        aux[g0 + i] = lam * aux[g0 + i] + phi[i] * y
+        for j in range(4):
+            aux[s0 + 4 * i + j] = lam * aux[s0 + 4 * i + j] + phi[i] * phi[j]
+
+
+@numba.njit(cache=True)
+def _hard_iron_solve(aux: Array, calib: Array, params: Array) -> None:
+    """Solve both sphere fits where the field has been seen from enough directions (spread
+    of ``m`` about its mean ≥ ``hard_iron_min_spread`` × |B| along every axis), then re-derive
+    that sensor's magnetic references."""
+    for kk in range(2):
+        s_ = aux[A_FIT_S + 16 * kk : A_FIT_S + 16 * kk + 16].reshape(4, 4).copy()
+        g = aux[A_FIT_G + 4 * kk : A_FIT_G + 4 * kk + 4].copy()
+        w = s_[3, 3]
+        if w <= 0.0:
+            continue
+        mean = s_[:3, 3] / (2.0 * w)
+        cov = s_[:3, :3] / (4.0 * w) - np.outer(mean, mean)
+        ref = calib[C_MAG_NORM + kk]
+        if ref <= 0.0 or np.linalg.eigvalsh(cov)[0] < (params[P_HI_EXCITATION] * ref) ** 2:
+            continue
+        sol = np.linalg.solve(s_, g)
+        h = sol[:3]
+        radius2 = sol[3] + h[0] * h[0] + h[1] * h[1] + h[2] * h[2]
+        if radius2 <= 0.0 or abs(math.sqrt(radius2) / ref - 1.0) > 0.5:
+            continue
+        aux[A_HARD_IRON + 3 * kk : A_HARD_IRON + 3 * kk + 3] = h
+        aux[A_HI_VALID + kk] = 1.0
+        _rederive_references(aux, calib, kk)
+
+
+@numba.njit(cache=True)
+def _rederive_references(aux: Array, calib: Array, k: int) -> None:
+    """GB as sensor ``k``'s magnetometer sees it, and the field's norm and dip, from the
+    still-pose readings with the current hard iron removed (at the still pose the segment is
+    aligned with GB by definition)."""
+    s2s = calib[C_S2S_U + 4 * k : C_S2S_U + 4 * k + 4]
+    r = _rotmat(s2s)
+    f = r @ calib[C_STILL_F + 3 * k : C_STILL_F + 3 * k + 3]
+    m = r @ (
+        calib[C_STILL_M + 3 * k : C_STILL_M + 3 * k + 3]
+        - aux[A_HARD_IRON + 3 * k : A_HARD_IRON + 3 * k + 3]
+    )
+    aux[A_QGB + 4 * k : A_QGB + 4 * k + 4] = triad_kernel(f, m)
+    mn = _norm3(m)
+    up = f / _norm3(f)
+    aux[A_REF_NORM + k] = mn
+    aux[A_REF_DIP + k] = math.asin(-(m[0] * up[0] + m[1] * up[1] + m[2] * up[2]) / mn)
 
 
 @numba.njit(cache=True)
@@ -397,21 +474,36 @@ def ekf_step(
 ) -> None:
     """One EKF cycle in place: predict with the gyros over ``dt`` (s), update with TRIAD and
     the elbow constraint. Inputs are raw sensor-frame readings (m/s², rad/s, µT)."""
-    q_enu_gb = calib[C_QGB : C_QGB + 4]
-    q_enu_gb_l = calib[C_QGB_L : C_QGB_L + 4]
+    if aux[A_INIT] < 0.5:
+        aux[A_QGB : A_QGB + 4] = calib[C_QGB : C_QGB + 4]
+        aux[A_QGB + 4 : A_QGB + 8] = calib[C_QGB_L : C_QGB_L + 4]
+        for k in range(2):
+            aux[A_REF_NORM + k] = calib[C_MAG_NORM + k]
+            aux[A_REF_DIP + k] = calib[C_MAG_DIP + k]
+    if params[P_USE_HI] > 0.5 and calib[C_HAS_STILL] > 0.5 and dt > 0.0:
+        _hard_iron_accumulate(aux, params, dt, mag_u, 0)
+        _hard_iron_accumulate(aux, params, dt, mag_l, 1)
+        aux[A_FIT_COUNT] += 1.0
+        if aux[A_FIT_COUNT] >= 50.0:
+            aux[A_FIT_COUNT] = 0.0
+            _hard_iron_solve(aux, calib, params)
+    q_enu_gb = aux[A_QGB : A_QGB + 4].copy()
+    q_enu_gb_l = aux[A_QGB + 4 : A_QGB + 8].copy()
     f_u, w_u, m_u = _segment_inputs(
-        acc_u, gyr_u, mag_u, calib[C_S2S_U : C_S2S_U + 4], calib[C_BIAS_U : C_BIAS_U + 3]
-    )
+        acc_u, gyr_u, mag_u - aux[A_HARD_IRON : A_HARD_IRON + 3],
+        calib[C_S2S_U : C_S2S_U + 4], calib[C_BIAS_U : C_BIAS_U + 3],
+    )  # fmt: skip
     f_l, w_l, m_l = _segment_inputs(
-        acc_l, gyr_l, mag_l, calib[C_S2S_L : C_S2S_L + 4], calib[C_BIAS_L : C_BIAS_L + 3]
-    )
+        acc_l, gyr_l, mag_l - aux[A_HARD_IRON + 3 : A_HARD_IRON + 6],
+        calib[C_S2S_L : C_S2S_L + 4], calib[C_BIAS_L : C_BIAS_L + 3],
+    )  # fmt: skip
     if aux[A_INIT] < 0.5:
         # Initial state from the first TRIAD solution (thesis App. B had 8 entries for 9
         # states), inclination only: recordings start in the calibration pose, whose heading
         # is GB's by definition and known far better (averaged) than from one noisy sample.
         ident = np.array([1.0, 0.0, 0.0, 0.0])
-        x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, calib, params, 0, True)
-        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb_l, calib, params, 1, True)
+        x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, aux, params, 0, True)
+        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb_l, aux, params, 1, True)
         p[:, :] = 0.0
         for i in range(8):
             p[i, i] = params[P_P0]
@@ -482,14 +574,16 @@ def ekf_step(
         # Inclination from the accelerometer (fast), heading from the magnetometer (slow:
         # uncalibrated hard iron and disturbances make it the less reliable direction).
         qg = q_enu_gb if k == 0 else q_enu_gb_l
-        z, _ = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, calib, params, k, True)
+        z, _ = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, aux, params, k, True)
         r = params[P_SIGMA_Q] ** 2 * inflate
         for i in range(4):
             _unit_update(x, p, 4 * k + i, z[i] - x[4 * k + i], r)
-        z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, calib, params, k, False)
+        z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, aux, params, k, False)
         aux[A_MAG_U + k] = 1.0 if used else 0.0
         if used:
             r = params[P_SIGMA_H] ** 2 * inflate
+            if params[P_USE_HI] > 0.5 and calib[C_HAS_STILL] > 0.5 and aux[A_HI_VALID + k] < 0.5:
+                r *= 900.0  # hard iron not known yet: the field's direction is only roughly right
             for i in range(4):
                 _unit_update(x, p, 4 * k + i, z[i] - x[4 * k + i], r)
 
@@ -551,6 +645,14 @@ def calibration_vector(calib: object) -> Array:
     v[C_R_U : C_R_U + 3] = calib.upper_offset
     v[C_R_L : C_R_L + 3] = calib.lower_offset
     v[C_ELBOW : C_ELBOW + 3] = (0.0, 0.0, -calib.upper_length_m)
+    still = (calib.still_force_upper_m_s2, calib.still_field_upper_uT,
+             calib.still_force_lower_m_s2, calib.still_field_lower_uT)  # fmt: skip
+    if all(a is not None for a in still):
+        v[C_STILL_F : C_STILL_F + 3] = still[0]
+        v[C_STILL_M : C_STILL_M + 3] = still[1]
+        v[C_STILL_F + 3 : C_STILL_F + 6] = still[2]
+        v[C_STILL_M + 3 : C_STILL_M + 6] = still[3]
+        v[C_HAS_STILL] = 1.0
     for k, sensor in enumerate(("upper", "lower")):
         norm = float(getattr(calib, f"mag_norm_{sensor}_uT"))
         dip = float(getattr(calib, f"mag_dip_{sensor}_rad"))

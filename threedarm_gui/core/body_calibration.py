@@ -27,6 +27,12 @@ from threedarm_gui.core import quaternion as qt
 Array = NDArray[np.float64]
 
 SIDES = ("right", "left")
+_STILL_KEYS = (
+    "still_force_upper_m_s2",
+    "still_field_upper_uT",
+    "still_force_lower_m_s2",
+    "still_field_lower_uT",
+)
 PLAUSIBLE_LENGTH_M = (0.10, 0.60)
 
 
@@ -61,6 +67,12 @@ class BodyCalibration:
     #: How much further east (rad, about ENU z) the forearm sensor's magnetometer puts GB
     #: than the upper sensor's: their hard iron differs, so each sees its own north.
     lower_heading_offset_rad: float = 0.0
+    #: Mean specific force (m/s²) and field (µT) of each sensor in the still pose, sensor
+    #: axes: lets the tracker re-derive its magnetic references once it knows the hard iron.
+    still_force_upper_m_s2: Array | None = None
+    still_field_upper_uT: Array | None = None
+    still_force_lower_m_s2: Array | None = None
+    still_field_lower_uT: Array | None = None
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
@@ -100,6 +112,10 @@ class BodyCalibration:
             "lower_sensor_offset_m": [float(v) for v in self.lower_offset],
             "lower_heading_offset_deg": math.degrees(self.lower_heading_offset_rad),
         }
+        for key in _STILL_KEYS:
+            val = getattr(self, key)
+            if val is not None:
+                d[key] = [float(v) for v in val]
         for sensor in ("upper", "lower"):
             norm = float(getattr(self, f"mag_norm_{sensor}_uT"))
             if math.isfinite(norm):

@@ -36,6 +36,8 @@ class StillPoseStats:
     """Per-sensor statistics of the still pose (all in sensor axes)."""
 
     q_enu_sensor: Array  # (4,) Markley mean of TRIAD
+    acc_mean_m_s2: Array  # (3,)
+    mag_mean_uT: Array  # (3,)
     gyro_bias_rad_s: Array  # (3,)
     gyro_std_rad_s: float
     acc_norm_std_m_s2: float
@@ -68,7 +70,9 @@ def still_stats(stream: SensorStream, t0: float, t1: float, name: str) -> StillP
     up = acc.mean(axis=0) / np.linalg.norm(acc.mean(axis=0))
     mnorm = float(np.mean(np.linalg.norm(mag, axis=1)))
     dip = float(math.asin(float(np.clip(-(m_mean @ up) / np.linalg.norm(m_mean), -1.0, 1.0))))
-    return StillPoseStats(q, gyr.mean(axis=0), g_std, a_std, mnorm, dip, n)
+    return StillPoseStats(
+        q, acc.mean(axis=0), m_mean, gyr.mean(axis=0), g_std, a_std, mnorm, dip, n
+    )
 
 
 def heading_and_tilt(q_enu_sensor: Array) -> tuple[float, Array]:
@@ -124,4 +128,8 @@ def align_from_still_pose(
         mag_dip_upper_rad=su.mag_dip_rad,
         mag_dip_lower_rad=sl.mag_dip_rad,
         lower_heading_offset_rad=offset,
+        still_force_upper_m_s2=su.acc_mean_m_s2,
+        still_field_upper_uT=su.mag_mean_uT,
+        still_force_lower_m_s2=sl.acc_mean_m_s2,
+        still_field_lower_uT=sl.mag_mean_uT,
     )
