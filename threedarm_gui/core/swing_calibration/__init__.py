@@ -5,7 +5,9 @@
 ``.report`` (the quality checks) and ``.phases``. :class:`SwingPhaseTracker` follows the
 movement live for the GUI wizard. Modules: ``signals`` (common grid, smoothing), ``phases``
 (phase detection, batch and live), ``estimate`` (the equations), ``quality`` (checks),
-``calibrate`` (the library call).
+``joint_axis`` (elbow axes from the gyroscopes), ``elbow_refinement`` (heading from the elbow
+axis: :func:`refine_with_elbow_axis`, live :class:`ElbowAxisRefiner`), ``calibrate`` (the
+library call).
 """
 
 from threedarm_gui.core.swing_calibration.calibrate import (
@@ -13,6 +15,15 @@ from threedarm_gui.core.swing_calibration.calibrate import (
     SwingCalibrationResult,
     calibrate_swing,
 )
+from threedarm_gui.core.swing_calibration.elbow_refinement import (
+    ElbowAxisLimits,
+    ElbowAxisRefiner,
+    ElbowAxisReport,
+    RefinerStatus,
+    refine_with_elbow_axis,
+    turn_heading,
+)
+from threedarm_gui.core.swing_calibration.joint_axis import JointAxisFit, fit_elbow_axes
 from threedarm_gui.core.swing_calibration.phases import (
     PhaseParams,
     PhaseStatus,
@@ -25,15 +36,23 @@ from threedarm_gui.core.swing_calibration.signals import CalibrationError
 
 __all__ = [
     "CalibrationError",
+    "ElbowAxisLimits",
+    "ElbowAxisRefiner",
+    "ElbowAxisReport",
+    "JointAxisFit",
     "PhaseParams",
     "PhaseStatus",
     "QualityCheck",
     "QualityLimits",
     "QualityReport",
+    "RefinerStatus",
     "SensorEstimate",
     "SwingCalibrationResult",
     "SwingPhaseTracker",
     "SwingPhases",
     "calibrate_swing",
     "detect_phases",
+    "fit_elbow_axes",
+    "refine_with_elbow_axis",
+    "turn_heading",
 ]

@@ -11,6 +11,11 @@ from numpy.typing import NDArray
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.swing_calibration.elbow_refinement import (
+    ElbowAxisLimits,
+    ElbowAxisReport,
+    refine_on_grid,
+)
 from threedarm_gui.core.swing_calibration.estimate import (
     LeverArmFit,
     StillStats,
@@ -45,6 +50,8 @@ _GUARD_S = 0.15
 #: Rest samples kept around the swing (they obey the model too: ω = 0, f = g·u).
 _SWING_MARGIN_S = 0.2
 _FIT_LEAD_IN_S = 0.5
+#: Tracking after the swing's rest shorter than this is not worth an elbow-axis attempt.
+_MIN_AFTER_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -69,6 +76,9 @@ class SwingCalibrationResult:
     ``calibration`` is ``None`` when a check refused it (``ok`` False; the reason is
     ``report.first_failure().message``). ``swapped``: the streams labelled upper and lower were
     exchanged (only with ``correct_swap=True``): the caller must exchange them as well.
+    ``elbow_axis``: the heading refinement from elbow motion after the swing (None when the
+    recording ends with the swing's rest); when it was accepted, ``calibration`` is the
+    refined one and ``swing_calibration`` the swing's own.
     """
 
     calibration: BodyCalibration | None
@@ -78,6 +88,8 @@ class SwingCalibrationResult:
     swapped: bool = False
     estimated_upper_length_m: float = float("nan")
     estimated_lower_length_m: float = float("nan")
+    elbow_axis: ElbowAxisReport | None = None
+    swing_calibration: BodyCalibration | None = None
 
     @property
     def ok(self) -> bool:
@@ -276,6 +288,8 @@ def calibrate_swing(
     correct_swap: bool = False,
     limits: QualityLimits | None = None,
     phase_params: PhaseParams | None = None,
+    refine_heading: bool = True,
+    elbow_limits: ElbowAxisLimits | None = None,
 ) -> SwingCalibrationResult:
     """Sensor-to-segment rotations, GB frame and lengths from a still pose and one swing.
 
@@ -284,6 +298,10 @@ def calibrate_swing(
     still again. Lengths (m) given by the caller are used as they are; missing ones are
     estimated. ``side``: "right" or "left". ``correct_swap``: if the sensor labelled upper
     is on the forearm, exchange them (``result.swapped``) instead of refusing.
+    ``refine_heading``: when the recording goes on after the swing's rest, correct the
+    heading (which a swing plane turned about the vertical leaves wrong) from the elbow's
+    flexion axis (:func:`refine_with_elbow_axis`); not enough elbow motion only adds a
+    warning (``elbow_axis_heading``) and keeps the swing's calibration.
 
     Never raises for a bad execution: the result's ``report`` says what went wrong and
     ``calibration`` is ``None``. Raises :class:`CalibrationError` only when the input cannot
@@ -346,6 +364,8 @@ def calibrate_swing(
             correct_swap=False,
             limits=lim,
             phase_params=phase_params,
+            refine_heading=refine_heading,
+            elbow_limits=elbow_limits,
         )
         again.swapped = True
         again.report.checks.insert(
@@ -453,6 +473,27 @@ def calibrate_swing(
             mag_dip_upper_rad=dip_u,
             mag_dip_lower_rad=dip_l,
         )
+    swing_only = calibration
+    elbow: ElbowAxisReport | None = None
+    if (
+        calibration is not None
+        and refine_heading
+        and grid.t[-1] - phases.t_rest_end >= _MIN_AFTER_S
+    ):
+        calibration, elbow = refine_on_grid(
+            calibration, grid, phases.t_rest_end, elbow_limits, phase_params
+        )
+        report.add(
+            QualityCheck(
+                "elbow_axis_heading",
+                elbow.ok,
+                elbow.heading_correction_deg,
+                elbow.heading_std_deg,
+                "deg",
+                elbow.reason or "The heading was refined from the elbow's flexion axis.",
+                "warning",
+            )
+        )
     return SwingCalibrationResult(
         calibration,
         report,
@@ -461,4 +502,6 @@ def calibrate_swing(
         swapped=False,
         estimated_upper_length_m=est_upper,
         estimated_lower_length_m=est_lower,
+        elbow_axis=elbow,
+        swing_calibration=swing_only,
     )

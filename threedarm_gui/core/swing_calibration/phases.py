@@ -194,9 +194,7 @@ def detect_phases(grid: CommonGrid, p: PhaseParams | None = None) -> SwingPhases
     quiet_runs = _segments(~sig.moving)
     motion_runs = _segments(sig.moving)
     if not motion_runs:
-        raise CalibrationError(
-            "no swing found: after the still pose swing the straight arm out to the side and back"
-        )
+        raise CalibrationError(_undetected_swing_message(grid, sig, p))
     min_rest = max(1, round(p.min_rest_after_s / grid.dt))
     longest_quiet_before = 0.0
     for m_start, _m_end in motion_runs:
@@ -245,10 +243,26 @@ def detect_phases(grid: CommonGrid, p: PhaseParams | None = None) -> SwingPhases
             "no still pose found: start with the arm hanging still at your side for "
             f"{p.min_still_s:g} s, then swing"
         )
-    raise CalibrationError(
-        "no swing found (the arm never moved more than "
-        f"{p.swing_min_angle_deg:g}° from the still pose): swing the straight arm out to the "
-        "side, up to about shoulder height, and back down"
+    raise CalibrationError(_undetected_swing_message(grid, sig, p))
+
+
+def _undetected_swing_message(grid: CommonGrid, sig: MotionSignals, p: PhaseParams) -> str:
+    """Why no swing was found: too slow (the arm did rise, below the motion thresholds) or
+    too small; from the upper sensor's gravity direction against its first second."""
+    n0 = max(1, min(len(grid.t), round(1.0 / grid.dt)))
+    up0 = _unit(grid.acc[UPPER][:n0].mean(axis=0))
+    smooth = moving_average(grid.acc[UPPER], max(1, round(0.5 / grid.dt)))
+    peak = float(np.max(angle_between_vectors_deg(smooth, up0)))
+    rate = math.degrees(float(np.max(sig.gyro_norm[UPPER])))
+    how = "swing the straight arm out to the side, up to about shoulder height, and back down"
+    if peak >= p.swing_min_angle_deg:
+        return (
+            f"no swing found: the swing was too slow to detect (the arm rose {peak:.0f}° but "
+            f"turned at most {rate:.0f}°/s): {how}, taking about two to four seconds"
+        )
+    return (
+        f"no swing found: the swing was too small to detect (the arm moved at most {peak:.0f}° "
+        f"from the still pose, at most {rate:.0f}°/s): {how}, taking about two to four seconds"
     )
 
 
