@@ -91,3 +91,73 @@ def test_arrival_mode_counts_loss_in_a_segment_and_across_a_gap() -> None:
     al.new_segment()
     a = al.push(0.003 + 1000 * p * 1.01)
     assert a is not None and a.seq == 1000 and a.lost_before == 200
+
+
+def _steady_then_gap(
+    al: ClockAligner[int], p: float, first_late_s: float, rng: np.random.Generator
+) -> list[tuple[int, float]]:
+    """20 s of samples, a 0.8 s gap, then 3 s more whose first arrives ``first_late_s``
+    late; returns (true index, session time) of every sample ``feed`` released."""
+    out: list[tuple[int, float]] = []
+
+    def arrival(k: int) -> float:
+        return 0.002 + k * p + float(rng.exponential(0.0005))
+
+    for k in range(2000):
+        out += [(int(i or 0), a.t) for a, i in al.feed(arrival(k), item=k)]
+    al.new_segment()
+    for j, k in enumerate(range(2080, 2380)):
+        late = first_late_s if j == 0 else 0.0
+        out += [(int(i or 0), a.t) for a, i in al.feed(arrival(k) + late, item=k)]
+    return out
+
+
+@pytest.mark.parametrize("first_late_ms", [0.0, 6.0, 8.0, 12.0, 25.0])
+def test_slow_first_notification_after_a_gap_does_not_shift_the_segment(
+    first_late_ms: float,
+) -> None:
+    # The cause of a once-seen 10.1 ms disagreement in the 60 s BlueZ test: the jump over
+    # a gap was taken from the first arrival alone, so a first notification late by most
+    # of a period (a loaded machine, the reconnect itself) moved the segment by a period.
+    p = 0.01
+    al: ClockAligner[int] = ClockAligner(p)
+    got = _steady_then_gap(al, p, first_late_ms * 1e-3, np.random.default_rng(3))
+    assert [k for k, _ in got] == [*range(2000), *range(2080, 2380)]  # none held back
+    err = np.array([t - (k * p) for k, t in got])
+    assert np.abs(err - np.median(err)).max() < 0.3 * p
+    assert al.lost == 80 and al.held == 0
+
+
+def test_first_sample_alone_decides_without_hold() -> None:
+    # The same stream with holding off shows the failure the hold prevents.
+    p = 0.01
+    al: ClockAligner[int] = ClockAligner(p, hold_after_gap_s=0.0)
+    got = _steady_then_gap(al, p, 0.008, np.random.default_rng(3))
+    err = np.array([t - (k * p) for k, t in got])
+    assert np.abs(err[2000:] - np.median(err[:2000])).max() > 0.5 * p
+
+
+def test_held_samples_are_released_on_stop_and_before_a_second_gap() -> None:
+    p = 0.01
+    al: ClockAligner[int] = ClockAligner(p)
+    for k in range(500):
+        assert len(al.feed(k * p, item=k)) == 1
+    al.new_segment()
+    assert al.feed(600 * p, item=600) == [] and al.feed(601 * p, item=601) == []
+    assert al.held == 2
+    al.new_segment()  # the link drops again while they are held
+    ready = al.feed(900 * p, item=900)
+    assert [(a.seq, i) for a, i in ready] == [(600, 600), (601, 601)]
+    assert al.held == 1
+    rest = al.release_held()  # the stream stops
+    assert [(a.seq, i) for a, i in rest] == [(900, 900)] and al.held == 0
+    assert al.release_held() == []
+
+
+def test_time_and_counter_modes_never_hold() -> None:
+    p = 0.01
+    al: ClockAligner[str] = ClockAligner(p, counter_modulus=256)
+    assert len(al.feed(0.0, counter=0, item="a")) == 1
+    al.new_segment()
+    ready = al.feed(1.0, counter=100, item="b")
+    assert [(a.seq, i) for a, i in ready] == [(100, "b")]

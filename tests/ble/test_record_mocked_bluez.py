@@ -15,7 +15,6 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -24,7 +23,7 @@ from threedarm_gui.devices.ble import witmotion
 from threedarm_gui.devices.ble.decoded import G0
 from threedarm_gui.devices.ble.pandlet_profile import load_profile
 
-from .mock_bluez import MockBluez, missing_requirements
+from .mock_bluez import MockBluez
 
 pytestmark = pytest.mark.ble
 
@@ -37,18 +36,6 @@ CLI = [
 ]
 UPPER_ID = "C0:FF:EE:00:00:01"
 LOWER_ID = "C0:FF:EE:00:00:02"
-
-
-@pytest.fixture
-def bluez(tmp_path: Path) -> Iterator[MockBluez]:
-    reason = missing_requirements()
-    if reason:
-        pytest.skip(reason)
-    mock = MockBluez(tmp_path)
-    try:
-        yield mock
-    finally:
-        mock.close()
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -67,15 +54,15 @@ def marker(driver: str, row: dict[str, str]) -> int:
     return round(float(row["ax"]) / load_profile().acc_scale)
 
 
-def run_record(
+def start_record(
     bluez: MockBluez,
     tmp: Path,
     driver: str,
     rate_hz: float,
     duration_s: float,
-    drops: list[tuple[float, str, float]],
-) -> tuple[subprocess.CompletedProcess[str], Path]:
-    """Run the CLI; ``drops`` = (s after both stream, address, down s)."""
+    extra_args: tuple[str, ...] = (),
+) -> tuple[subprocess.Popen[str], Path]:
+    """Add the two emulated IMUs and start ``threedarm record`` on them (not waited for)."""
     bluez.add_imu(UPPER_ID, "imu-upper", driver, rate_hz, clock_offset_s=12.5, drift_ppm=80)
     bluez.add_imu(LOWER_ID, "imu-lower", driver, rate_hz, clock_offset_s=3.0, drift_ppm=-60)
     out = tmp / "session.csv"
@@ -96,20 +83,40 @@ def run_record(
         "5",
         "-o",
         str(out),
+        *extra_args,
     ]
     proc = subprocess.Popen(
         cmd, env=bluez.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
+    return proc, out
+
+
+def wait_until_both_stream(bluez: MockBluez, proc: subprocess.Popen[str], timeout_s: float) -> None:
+    """Return once both emulated devices have had notifications enabled."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end and proc.poll() is None:
+        if all(bluez.stats(a)["start_notify"] for a in (UPPER_ID, LOWER_ID)):
+            return
+        time.sleep(0.05)
+
+
+def run_record(
+    bluez: MockBluez,
+    tmp: Path,
+    driver: str,
+    rate_hz: float,
+    duration_s: float,
+    drops: list[tuple[float, str, float]],
+) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """Run the CLI; ``drops`` = (s after both stream, address, down s)."""
+    proc, out = start_record(bluez, tmp, driver, rate_hz, duration_s)
+    cmd = [str(a) for a in proc.args]  # type: ignore[union-attr]
     errors: list[BaseException] = []
 
     def dropper() -> None:
         try:
             # Drop times count from the moment both devices stream (startup time varies).
-            t_end = time.monotonic() + 60
-            while time.monotonic() < t_end and proc.poll() is None:
-                if all(bluez.stats(a)["start_notify"] for a in (UPPER_ID, LOWER_ID)):
-                    break
-                time.sleep(0.05)
+            wait_until_both_stream(bluez, proc, 60)
             t0 = time.monotonic()
             for at, address, down in sorted(drops):
                 time.sleep(max(0.0, t0 + at - time.monotonic()))

@@ -2,26 +2,39 @@
 
 Writes ``NAME.csv`` in the session format (columns ``t,sensor,ax..mz`` plus ``seq``, the
 sample index on the device's time line, and ``gap``, 1 on the first sample after a link
-gap) and ``NAME.json`` with the devices, counters and gaps. Exit status 0 when both
-sensors streamed to the end, 3 when a sensor failed mid-way (the file holds everything
-that arrived), 1 on a user error (with a one-line reason).
+gap) and ``NAME.json`` with the devices, counters and gaps, through the storage layer's
+``SessionWriter``: rows reach the file at least every ``FLUSH_PERIOD_S`` (a timer flushes
+even when no sample arrives), so a killed recording loses at most that much and
+``threedarm_gui.storage.recover_session`` makes it readable again. SIGINT and SIGTERM stop
+the recording early and close the file properly (sidecar marked complete, exit 128+signal).
+
+Exit status 0 when both sensors streamed to the end, 3 when a sensor failed mid-way (the
+file holds everything that arrived), 130/143 when interrupted, 1 on a user error (with a
+one-line reason).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import datetime
-import math
+import logging
+import signal
 import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from threedarm_gui.cli.main import UserError
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample
 
-COLUMNS = ("t", "sensor", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz", "seq", "gap")
+EXTRA_COLUMNS = ("seq", "gap")
 EXIT_SENSOR_FAILED = 3
+#: Seconds between timer flushes of the session file (and the writer's own interval).
+FLUSH_PERIOD_S = 0.25
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: Any) -> None:
@@ -54,28 +67,9 @@ def register(subparsers: Any) -> None:
         metavar="S",
         help="scan time to identify devices when --driver is not given",
     )
+    p.add_argument("--force", action="store_true", help="overwrite an existing NAME.csv")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=run)
-
-
-class SessionCsvOut:
-    """Streams rows of the session format as samples arrive (rows per sensor in t order).
-
-    Internal writer until the storage layer's streaming writer is used here.
-    """
-
-    def __init__(self, stream: IO[str]) -> None:
-        self.stream = stream
-        self.rows = 0
-        stream.write(",".join(COLUMNS) + "\n")
-
-    def write(self, s: ImuSample) -> None:
-        vals = (*s.acc, *s.gyr, *s.mag)
-        nums = ",".join("nan" if math.isnan(v) else f"{v:.6g}" for v in vals)
-        seq = int(s.extra.get("seq", 0))
-        gap = int(s.extra.get("gap", 0))
-        self.stream.write(f"{s.t:.6f},{s.sensor},{nums},{seq},{gap}\n")
-        self.rows += 1
 
 
 def _resolve(args: argparse.Namespace) -> dict[str, Any]:
@@ -124,18 +118,98 @@ def _resolve(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+class RecordingSink:
+    """The sources' sink: every sample into the ``SessionWriter``; a sample the writer
+    refuses (its time going back) is counted and logged instead of stopping the source."""
+
+    def __init__(self, writer: Any) -> None:
+        self.writer = writer
+        self.refused = 0
+
+    def __call__(self, sample: ImuSample) -> None:
+        try:
+            self.writer.write(sample)
+        except ValueError as exc:
+            self.refused += 1
+            log.warning("sample not written: %s", exc)
+
+
+async def _flush_periodically(writer: Any, period_s: float) -> None:
+    """Flush on a timer, so rows reach the disk when samples stop arriving too."""
+    while True:
+        await asyncio.sleep(period_s)
+        writer.flush()
+
+
+async def _record_until_done_or_signal(
+    record: Callable[..., Any],
+    sources: Mapping[str, Any],
+    duration_s: float,
+    sink: RecordingSink,
+    progress: Callable[[dict[str, Any]], None],
+) -> tuple[dict[str, Any], int | None]:
+    """Run ``record`` with the flush timer and SIGINT/SIGTERM handlers that stop it early;
+    returns (final statuses, the signal number that stopped it or None)."""
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    got: list[int] = []
+
+    def on_signal(signum: int) -> None:
+        got.append(signum)
+        stop.set()
+
+    handled = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):  # not on every platform
+            loop.add_signal_handler(sig, on_signal, int(sig))
+            handled.append(sig)
+    flusher = asyncio.create_task(_flush_periodically(sink.writer, FLUSH_PERIOD_S))
+    try:
+        final = await record(sources, duration_s, sink, progress, stop=stop)
+    finally:
+        flusher.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await flusher
+        for sig in handled:
+            loop.remove_signal_handler(sig)
+    return final, (got[0] if got else None)
+
+
+def _device_meta(infos: Mapping[str, Any], sources: Mapping[str, Any], final: Any) -> Any:
+    return {
+        s: {
+            "id": i.id,
+            "name": i.name,
+            "driver": i.driver,
+            "rate_hz": sources[s].driver.rate_hz,
+            "state": final[s].state.value,
+            "message": final[s].message,
+            "received": final[s].received,
+            "lost": final[s].lost,
+            "duplicates": final[s].duplicates,
+            "malformed": final[s].malformed,
+            "gaps_s": [[round(a, 6), round(b, 6)] for a, b in final[s].gaps],
+            "clock_drift_ppm": round(sources[s].aligner.drift * 1e6, 1),
+        }
+        for s, i in infos.items()
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     from threedarm_gui.devices.base import DeviceState
     from threedarm_gui.devices.ble.discovery import BleDiscovery
     from threedarm_gui.devices.ble.pair_store import remember_pair
     from threedarm_gui.devices.ble.pandlet_profile import ProfileError
     from threedarm_gui.devices.ble.recording import record
-    from threedarm_gui.storage.sidecar import write_sidecar
+    from threedarm_gui.storage.session_writer import SessionWriter
+    from threedarm_gui.storage.sidecar import sidecar_path
 
     if not args.duration > 0:
         raise UserError("--duration must be a positive number of seconds")
     if args.output.suffix.lower() != ".csv":
         raise UserError(f"output {args.output} must end in .csv")
+    if args.output.exists() and not args.force:
+        raise UserError(f"{args.output} exists; give --force to overwrite it")
     try:
         infos = _resolve(args)
         drivers = sorted({i.driver for i in infos.values()})
@@ -159,46 +233,47 @@ def run(args: argparse.Namespace) -> int:
         ]
         print(f"[{discovery.clock.now():6.1f} s] " + " | ".join(parts), file=sys.stderr)
 
-    started = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    tmp = args.output.with_name(args.output.name + ".part")
-    with tmp.open("w", encoding="utf-8", newline="") as fh:
-        out = SessionCsvOut(fh)
-        try:
-            final = asyncio.run(record(sources, args.duration, out.write, progress))
-        except ConnectionError as exc:
-            fh.close()
-            tmp.unlink(missing_ok=True)
-            raise UserError(str(exc)) from None
-    tmp.replace(args.output)
-    remember_pair(infos)
     meta = {
         "side": args.side,
-        "sensors": [UPPER, LOWER],
-        "recorded_at": started,
+        "recorded_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "source": "threedarm record (Bluetooth LE)",
-        "extra_columns": {
+        "extra_column_meaning": {
             "seq": "sample index on the device time line",
             "gap": "1 = first sample after a link gap",
         },
-        "devices": {
-            s: {
-                "id": i.id,
-                "name": i.name,
-                "driver": i.driver,
-                "rate_hz": sources[s].driver.rate_hz,
-                "state": final[s].state.value,
-                "message": final[s].message,
-                "received": final[s].received,
-                "lost": final[s].lost,
-                "duplicates": final[s].duplicates,
-                "malformed": final[s].malformed,
-                "gaps_s": [[round(a, 6), round(b, 6)] for a, b in final[s].gaps],
-                "clock_drift_ppm": round(sources[s].aligner.drift * 1e6, 1),
-            }
-            for s, i in infos.items()
-        },
+        "devices": {s: {"id": i.id, "name": i.name, "driver": i.driver} for s, i in infos.items()},
     }
-    write_sidecar(args.output, meta)
+    try:
+        writer = SessionWriter(
+            args.output,
+            meta,
+            sensors=(UPPER, LOWER),
+            extra_columns=EXTRA_COLUMNS,
+            overwrite=args.force,
+            flush_interval_s=FLUSH_PERIOD_S,
+        )
+    except OSError as exc:
+        raise UserError(f"cannot create {args.output}: {exc.strerror or exc}") from None
+    sink = RecordingSink(writer)
+    try:
+        final, signum = asyncio.run(
+            _record_until_done_or_signal(record, sources, args.duration, sink, progress)
+        )
+    except ConnectionError as exc:
+        writer.close()
+        args.output.unlink(missing_ok=True)
+        sidecar_path(args.output).unlink(missing_ok=True)
+        raise UserError(str(exc)) from None
+    except BaseException:
+        writer.close()  # every row written is complete: the file stays readable
+        raise
+    writer.meta["devices"] = _device_meta(infos, sources, final)
+    if signum is not None:
+        writer.meta["interrupted_by"] = signal.Signals(signum).name
+    if sink.refused:
+        writer.meta["refused_samples"] = sink.refused
+    writer.close()
+    remember_pair(infos)
     failed = [s for s, st in final.items() if st.state == DeviceState.FAILED]
     for s, st in final.items():
         print(
@@ -207,5 +282,8 @@ def run(args: argparse.Namespace) -> int:
             + (f" ({st.message})" if s in failed else ""),
             file=sys.stderr,
         )
-    print(f"wrote {out.rows} rows to {args.output}", file=sys.stderr)
+    print(f"wrote {writer.rows_written} rows to {args.output}", file=sys.stderr)
+    if signum is not None:
+        print(f"stopped by {signal.Signals(signum).name}", file=sys.stderr)
+        return 128 + signum
     return EXIT_SENSOR_FAILED if failed else 0

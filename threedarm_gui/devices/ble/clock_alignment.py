@@ -7,7 +7,10 @@ own time line:
 - sample counter × period (a Pandlet profile may declare a counter; unwrapped modulo
   its width, using arrival times to resolve wraps across a link gap);
 - otherwise (Thingy:52, WitMotion) the running sample index × nominal period, with the
-  index advanced across a link gap (and on a persistent delay) by the elapsed time.
+  index advanced across a link gap (and on a persistent delay) by the elapsed time. After
+  a gap, ``feed`` holds the first ``hold_after_gap_s`` of samples and takes the jump from
+  their earliest arrival relative to the fit (the lower envelope again): one slow first
+  notification after a reconnect must not shift the whole segment by one period.
 
 The session time is ``t = a + b·x``, refitted online over a sliding window of
 (x, arrival) pairs: ``b`` (drift, s per device s) by least squares, ``a`` as the lower
@@ -24,6 +27,7 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 
@@ -51,13 +55,19 @@ class AlignedTime:
     lost_before: int
 
 
-class ClockAligner:
+T = TypeVar("T")
+
+
+class ClockAligner(Generic[T]):
     """Online device-to-session clock fit for one device (see module docstring).
 
     ``period_s``: nominal sample period; ``counter_modulus`` / ``device_time_wrap_s``
     select the counter / timestamp mode (neither: arrival mode); ``window`` points in the
     fit; ``max_drift``: bound on |b − 1|; ``min_fit_span_s``: device time the window must
-    span before the drift is fitted (b = 1 until then; 2 s in arrival mode, else 5 s).
+    span before the drift is fitted (b = 1 until then; 2 s in arrival mode, else 5 s);
+    ``hold_after_gap_s``: arrival span (s) ``feed`` holds after a gap in arrival mode
+    (0: decide from the first sample, as ``push`` always does). ``T``: what ``feed``
+    carries along with each sample (e.g. the decoded values).
     """
 
     def __init__(
@@ -69,6 +79,7 @@ class ClockAligner:
         refit_every: int = 25,
         max_drift: float | None = None,
         min_fit_span_s: float | None = None,
+        hold_after_gap_s: float = 0.3,
     ) -> None:
         self.period_s = period_s
         self.counter_modulus = counter_modulus
@@ -105,6 +116,10 @@ class ClockAligner:
         self._new_segment = False
         # A delay must persist this long to count as loss (stalls of a few 100 ms happen).
         self._late: deque[float] = deque(maxlen=max(20, round(1.5 / period_s)))
+        self.hold_after_gap_s = hold_after_gap_s
+        self._held: list[tuple[float, T | None]] = []
+        self._ready: list[tuple[AlignedTime, T | None]] = []
+        self._step_after_gap: int | None = None
         self.lost = 0
         self.duplicates = 0
 
@@ -119,8 +134,60 @@ class ClockAligner:
 
     def new_segment(self) -> None:
         """The link was down: the next sample follows a gap of unknown length."""
+        if self._held:  # held from the previous gap: settle them before this one
+            self._ready = self.release_held()  # (it empties ``_ready`` into its result)
         self._new_segment = True
         self._late.clear()
+
+    @property
+    def held(self) -> int:
+        """Samples ``feed`` is holding until the index after a gap is settled."""
+        return len(self._held)
+
+    def feed(
+        self,
+        arrival_s: float,
+        device_time_s: float | None = None,
+        counter: int | None = None,
+        item: T | None = None,
+    ) -> list[tuple[AlignedTime, T | None]]:
+        """Like ``push`` but returns the samples that are ready, each with its ``item``: none
+        while the first ``hold_after_gap_s`` after a gap are held (arrival mode), then all
+        of them at once (in order)."""
+        ready, self._ready = self._ready, []
+        holding = self.mode == "arrival" and self.hold_after_gap_s > 0 and self._last_x is not None
+        if holding and (self._new_segment or self._held):
+            self._held.append((arrival_s, item))
+            span = arrival_s - self._held[0][0]
+            # A burst spans no time but its last packet is the freshest: enough of them do.
+            enough = len(self._held) >= max(10, 2 * round(self.hold_after_gap_s / self.period_s))
+            if span >= self.hold_after_gap_s or enough:
+                return ready + self.release_held()
+            return ready
+        a = self.push(arrival_s, device_time_s, counter)
+        return ready if a is None else [*ready, (a, item)]
+
+    def release_held(self) -> list[tuple[AlignedTime, T | None]]:
+        """Settle the index after a gap from the held samples and time them (also call it
+        when the stream stops, so nothing stays held)."""
+        held, self._held = self._held, []
+        ready, self._ready = self._ready, []
+        if not held:
+            return ready
+        p = self.period_s * self._b
+        # Sample j of the segment is at index count + step + j; latency and losses only
+        # make an arrival later than that, so the earliest one (relative) tells the step.
+        late = min(
+            arr - self.predict((self._count + 1 + j) * self.period_s)
+            for j, (arr, _) in enumerate(held)
+        )
+        self._step_after_gap = max(1, 1 + round(late / p))
+        out = ready
+        for arr, item in held:
+            a = self.push(arr)
+            if a is not None:
+                out.append((a, item))
+        return out
 
     def predict(self, x: float) -> float:
         return (0.0 if self._a is None else self._a) + self._b * x
@@ -212,7 +279,9 @@ class ClockAligner:
             self._count = 0
             return 0.0, 0
         step = 1
-        if self._new_segment:
+        if self._new_segment and self._step_after_gap is not None:
+            step, self._step_after_gap = self._step_after_gap, None
+        elif self._new_segment:
             late = arrival_s - self.predict((self._count + 1) * p)
             # Latency only ever adds to ``late``: round down (with a margin for jitter of
             # the envelope itself) so a slow first notification does not skip an index.

@@ -27,8 +27,8 @@ from threedarm_gui.devices.base import (
     SampleSink,
     SampleSource,
 )
-from threedarm_gui.devices.ble.clock_alignment import ClockAligner, SessionClock
-from threedarm_gui.devices.ble.decoded import MalformedPacket, Vec3
+from threedarm_gui.devices.ble.clock_alignment import AlignedTime, ClockAligner, SessionClock
+from threedarm_gui.devices.ble.decoded import DecodedSample, MalformedPacket, Vec3
 from threedarm_gui.devices.ble.drivers import NAN3, Driver, GattWrite
 from threedarm_gui.devices.ble.link import (
     BleClient,
@@ -73,7 +73,7 @@ class BleSource(SampleSource):
         self.reconnect_limit_s = reconnect_limit_s
         self.backoff_initial_s = backoff_initial_s
         self.backoff_max_s = backoff_max_s
-        self.aligner = ClockAligner(
+        self.aligner: ClockAligner[DecodedSample] = ClockAligner(
             1.0 / driver.rate_hz,
             counter_modulus=driver.counter_modulus,
             device_time_wrap_s=driver.device_time_wrap_s,
@@ -133,6 +133,7 @@ class BleSource(SampleSource):
                 with contextlib.suppress(Exception):
                     await client.write_gatt_char(w.char, w.data, response=w.response)
         await self._drain()
+        self._emit(self.aligner.release_held())  # nothing that arrived stays held
         for task in self._tasks:
             task.cancel()
         for task in self._tasks:
@@ -302,6 +303,7 @@ class BleSource(SampleSource):
                 continue
             self._status.gaps.append((gap_start, self.clock.now()))
             self._gap_start = None
+            self._emit(self.aligner.release_held())  # the previous segment's, unmarked
             self._gap_pending = True
             self.aligner.new_segment()
             self.reconnects += 1
@@ -338,9 +340,11 @@ class BleSource(SampleSource):
             return
         arrival = self.clock.from_monotonic(arrival_monotonic)
         for d in decoded:
-            aligned = self.aligner.push(arrival, d.device_time_s, d.counter)
-            if aligned is None:
-                continue
+            self._emit(self.aligner.feed(arrival, d.device_time_s, d.counter, d))
+
+    def _emit(self, ready: list[tuple[AlignedTime, DecodedSample | None]]) -> None:
+        for aligned, d in ready:
+            assert d is not None
             self._status.received += 1
             mag = d.mag if d.mag is not None else self._last_mag
             if d.mag is not None and not math.isnan(d.mag[0]):
