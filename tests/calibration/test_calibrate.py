@@ -3,6 +3,7 @@ refusing an execution that violates it (simulator and analytic generator)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -37,8 +38,11 @@ def test_simulated_swing_with_random_mounting_is_accurate(seed: int) -> None:
     assert abs(c.lower_length_m - cfg.lower_length_m) < 0.005
     assert np.degrees(qt.angle_between(c.upper_sensor_to_segment, cfg.mounting.upper)) < 1.0
     assert np.degrees(qt.angle_between(c.lower_sensor_to_segment, cfg.mounting.lower)) < 1.0
-    # GB heading comes from the magnetometer (hard iron in the simulator: a few degrees).
-    assert np.degrees(qt.angle_between(c.q_enu_gb, cfg.q_enu_gb)) < 6.0
+    # GB heading is the upper magnetometer's north: its hard iron (up to ~9 µT against a
+    # 20 µT horizontal field) turns it; the forearm's own north is kept as an offset.
+    assert np.degrees(qt.angle_between(c.q_enu_gb, cfg.q_enu_gb)) < 30.0
+    assert abs(c.lower_heading_offset_rad) < np.radians(60.0)
+    assert c.still_force_upper_m_s2 is not None and c.still_field_lower_uT is not None
     again = BodyCalibration.from_json(json.loads(json.dumps(c.to_json())))
     np.testing.assert_allclose(again.upper_sensor_to_segment, c.upper_sensor_to_segment)
 
@@ -56,6 +60,29 @@ def test_analytic_swing_recovers_mounting_and_lengths(side: str) -> None:
         assert abs(c.lower_length_m - s.lower_length_m) < 0.003
         assert np.degrees(qt.angle_between(c.upper_sensor_to_segment, s.q_upper_mount)) < 0.5
         assert np.degrees(qt.angle_between(c.lower_sensor_to_segment, s.q_lower_mount)) < 0.5
+
+
+def test_gb_heading_and_forearm_offset_follow_each_magnetometer() -> None:
+    """Without hard iron GB is the true one; a hard-iron offset on the forearm sensor moves
+    only lower_heading_offset_rad (never the upper sensor's GB)."""
+    from threedarm_gui.sim import SensorModel
+
+    cfg = SimConfig(
+        movement=MovementSpec(kind="swing"),
+        seed=7,
+        mounting=Mounting.random(7),
+        heading_deg=40.0,
+        sensors=SensorModel.ideal(),
+    )
+    streams = simulate(cfg).streams
+    c = calibrate_swing(streams).raise_for_quality()
+    assert np.degrees(qt.angle_between(c.q_enu_gb, cfg.q_enu_gb)) < 1.0
+    assert abs(np.degrees(c.lower_heading_offset_rad)) < 1.0
+    lo = streams["lower"]
+    iron = dataclasses.replace(lo, mag=lo.mag + np.array([6.0, -4.0, 3.0]))
+    c2 = calibrate_swing({"upper": streams["upper"], "lower": iron}).raise_for_quality()
+    assert np.degrees(qt.angle_between(c2.q_enu_gb, c.q_enu_gb)) < 0.1
+    assert abs(np.degrees(c2.lower_heading_offset_rad)) > 5.0
 
 
 def test_given_lengths_are_used_and_compared() -> None:

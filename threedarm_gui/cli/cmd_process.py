@@ -83,9 +83,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             res = calibrate_swing(session.streams, upper_length_m=lu, lower_length_m=ll, side=side)
         except CalibrationError as exc:
-            raise UserError(f"swing calibration failed: {exc}") from None
+            raise UserError(str(exc)) from None
         if res.calibration is None:
-            raise UserError(f"swing calibration failed: {res.report.first_failure()}")
+            # The first failed check's advice, as one plain line.
+            raise UserError(res.reason or "the swing calibration failed; record it again")
         calib = res.calibration
         lu, ll = calib.upper_length_m, calib.lower_length_m
     assert lu is not None and ll is not None

@@ -128,19 +128,31 @@ def _sensor_estimate(
     )
 
 
-def _q_enu_gb(est: dict[str, SensorEstimate]) -> Array:
-    """GB relative to ENU from each sensor's still-pose TRIAD, averaged (Markley)."""
-    qs = []
-    for e in est.values():
+def _q_enu_gb(est: dict[str, SensorEstimate]) -> tuple[Array, float]:
+    """GB relative to ENU as the upper sensor's still-pose TRIAD sees it, and how much
+    further east (rad, about ENU z) the forearm sensor's TRIAD puts it.
+
+    Each magnetometer has its own hard iron, so each sees its own north; averaging the two
+    would turn both sensors by half the difference. The tracker takes GB per sensor
+    (``lower_heading_offset_rad``), as in the aligned mode.
+    """
+    per: dict[str, Array] = {}
+    for name, e in est.items():
         try:
             r_enu_sensor = triad_matrix(e.still.up, e.still.mag_uT)
         except ValueError:
-            continue  # no usable magnetometer: the heading stays arbitrary
+            continue  # no usable magnetometer: that sensor's heading stays arbitrary
         r_sensor_gb = qt.to_matrix(qt.conjugate(e.sensor_to_segment))
-        qs.append(qt.from_matrix(r_enu_sensor @ r_sensor_gb))
-    if not qs:
-        return qt.IDENTITY.copy()
-    return qt.average(np.stack(qs))
+        per[name] = qt.from_matrix(r_enu_sensor @ r_sensor_gb)
+    if not per:
+        return qt.IDENTITY.copy(), 0.0
+    q_u = per.get(UPPER, per.get(LOWER))
+    assert q_u is not None
+    if UPPER not in per or LOWER not in per:
+        return q_u, 0.0
+    d = qt.multiply(per[LOWER], qt.conjugate(q_u))  # ≈ a turn about ENU z
+    offset = 2.0 * math.atan2(float(d[3]), float(d[0]))
+    return q_u, math.remainder(offset, 2.0 * math.pi)
 
 
 def _mag_norm_dip(st: StillStats) -> tuple[float, float]:
@@ -458,8 +470,9 @@ def calibrate_swing(
     if report.ok:
         norm_u, dip_u = _mag_norm_dip(est[UPPER].still)
         norm_l, dip_l = _mag_norm_dip(est[LOWER].still)
+        q_enu_gb, lower_offset = _q_enu_gb(est)
         calibration = BodyCalibration(
-            q_enu_gb=_q_enu_gb(est),
+            q_enu_gb=q_enu_gb,
             upper_sensor_to_segment=est[UPPER].sensor_to_segment,
             lower_sensor_to_segment=est[LOWER].sensor_to_segment,
             upper_length_m=l_u,
@@ -472,6 +485,11 @@ def calibrate_swing(
             mag_norm_lower_uT=norm_l,
             mag_dip_upper_rad=dip_u,
             mag_dip_lower_rad=dip_l,
+            lower_heading_offset_rad=lower_offset,
+            still_force_upper_m_s2=est[UPPER].still.up * est[UPPER].still.gravity_m_s2,
+            still_field_upper_uT=est[UPPER].still.mag_uT,
+            still_force_lower_m_s2=est[LOWER].still.up * est[LOWER].still.gravity_m_s2,
+            still_field_lower_uT=est[LOWER].still.mag_uT,
         )
     swing_only = calibration
     elbow: ElbowAxisReport | None = None
