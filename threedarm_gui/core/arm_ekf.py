@@ -41,6 +41,26 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core.ekf_math import (
+    Q4,
+    V3,
+    constraint_gradients,
+    q_conj,
+    q_dot,
+    q_exp,
+    q_mul,
+    q_normalize,
+    q_rotate,
+    q_rotate_inv,
+    triad,
+    v_add,
+    v_cross,
+    v_dot,
+    v_norm,
+    v_scale,
+    v_sub,
+)
+
 Array = NDArray[np.float64]
 
 GRAVITY_M_S2 = 9.81
@@ -133,114 +153,55 @@ class ArmEkfParams:
         return v
 
 
-# ---------------------------------------------------------------- small compiled helpers
+# ---------------------------------------------------------------- compiled kernel
+
+# Scratch space at the end of ``aux`` (so the step allocates nothing): F_U, F_L (16 each),
+# T = F P (64), a column, a Jacobian row and P·Hᵀ (8 each).
+A_WORK = N_AUX
+W_FU, W_FL, W_T, W_COL, W_JAC, W_PH = 0, 16, 32, 96, 104, 112
+N_AUX_TOTAL = N_AUX + 120
 
 
 @numba.njit(cache=True)
-def _qmul(a: Array, b: Array) -> Array:
-    out = np.empty(4)
-    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
-    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
-    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
-    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
-    return out
+def _load3(a: Array, i: int) -> V3:
+    return (a[i], a[i + 1], a[i + 2])
 
 
 @numba.njit(cache=True)
-def _qconj(a: Array) -> Array:
-    return np.array([a[0], -a[1], -a[2], -a[3]])
+def _load4(a: Array, i: int) -> Q4:
+    return (a[i], a[i + 1], a[i + 2], a[i + 3])
 
 
 @numba.njit(cache=True)
-def _rotmat(q: Array) -> Array:
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    r = np.empty((3, 3))
-    r[0, 0] = 1 - 2 * (y * y + z * z)
-    r[0, 1] = 2 * (x * y - w * z)
-    r[0, 2] = 2 * (x * z + w * y)
-    r[1, 0] = 2 * (x * y + w * z)
-    r[1, 1] = 1 - 2 * (x * x + z * z)
-    r[1, 2] = 2 * (y * z - w * x)
-    r[2, 0] = 2 * (x * z - w * y)
-    r[2, 1] = 2 * (y * z + w * x)
-    r[2, 2] = 1 - 2 * (x * x + y * y)
-    return r
+def _store4(a: Array, i: int, q: Q4) -> None:
+    a[i], a[i + 1], a[i + 2], a[i + 3] = q[0], q[1], q[2], q[3]
 
 
 @numba.njit(cache=True)
-def _cross(a: Array, b: Array) -> Array:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+def _store3(a: Array, i: int, v: V3) -> None:
+    a[i], a[i + 1], a[i + 2] = v[0], v[1], v[2]
 
 
 @numba.njit(cache=True)
-def _norm3(a: Array) -> float:
-    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-
-
-@numba.njit(cache=True)
-def _mat_to_quat(m: Array) -> Array:
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    q = np.empty(4)
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q[0] = 0.25 * s
-        q[1] = (m[2, 1] - m[1, 2]) / s
-        q[2] = (m[0, 2] - m[2, 0]) / s
-        q[3] = (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q[0] = (m[2, 1] - m[1, 2]) / s
-        q[1] = 0.25 * s
-        q[2] = (m[0, 1] + m[1, 0]) / s
-        q[3] = (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q[0] = (m[0, 2] - m[2, 0]) / s
-        q[1] = (m[0, 1] + m[1, 0]) / s
-        q[2] = 0.25 * s
-        q[3] = (m[1, 2] + m[2, 1]) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q[0] = (m[1, 0] - m[0, 1]) / s
-        q[1] = (m[0, 2] + m[2, 0]) / s
-        q[2] = (m[1, 2] + m[2, 1]) / s
-        q[3] = 0.25 * s
-    return q / math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+def _fill_right_mult(out: Array, o: int, d: Q4) -> None:
+    """Row-major 4×4 ``F`` with ``q ⊗ d = F q`` into ``out[o : o + 16]``."""
+    w, x, y, z = d
+    out[o + 0], out[o + 1], out[o + 2], out[o + 3] = w, -x, -y, -z
+    out[o + 4], out[o + 5], out[o + 6], out[o + 7] = x, w, z, -y
+    out[o + 8], out[o + 9], out[o + 10], out[o + 11] = y, -z, w, x
+    out[o + 12], out[o + 13], out[o + 14], out[o + 15] = z, y, -x, w
 
 
 @numba.njit(cache=True)
 def triad_kernel(f: Array, m: Array) -> Array:
-    """Compiled TRIAD (same as :func:`threedarm_gui.core.triad.triad_quaternion`)."""
-    t1 = f / _norm3(f)
-    c = _cross(f, m)
-    t2 = c / _norm3(c)
-    t3 = _cross(t1, t2)
-    # R = [r1 r2 r3][t1 t2 t3]^T with r1 = up, r2 = west, r3 = south.
-    r = np.empty((3, 3))
-    for j in range(3):
-        r[0, j] = -t2[j]
-        r[1, j] = -t3[j]
-        r[2, j] = t1[j]
-    return _mat_to_quat(r)
-
-
-@numba.njit(cache=True)
-def _right_mult_matrix(d: Array) -> Array:
-    """F with ``q ⊗ d = F @ q``."""
-    w, x, y, z = d[0], d[1], d[2], d[3]
-    f = np.empty((4, 4))
-    f[0, 0], f[0, 1], f[0, 2], f[0, 3] = w, -x, -y, -z
-    f[1, 0], f[1, 1], f[1, 2], f[1, 3] = x, w, z, -y
-    f[2, 0], f[2, 1], f[2, 2], f[2, 3] = y, -z, w, x
-    f[3, 0], f[3, 1], f[3, 2], f[3, 3] = z, y, -x, w
-    return f
+    """Compiled TRIAD on arrays (same as :func:`threedarm_gui.core.triad.triad_quaternion`)."""
+    q = triad((f[0], f[1], f[2]), (m[0], m[1], m[2]))
+    return np.array([q[0], q[1], q[2], q[3]])
 
 
 @numba.njit(cache=True)
 def _xi(q: Array) -> Array:
-    """Ξ(q) with ``q ⊗ (0, v) = Ξ(q) @ v``."""
+    """Ξ(q) with ``q ⊗ (0, v) = Ξ(q) @ v``; note ``Ξ Ξᵀ = I − q qᵀ`` for unit q."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     m = np.empty((4, 3))
     m[0, 0], m[0, 1], m[0, 2] = -x, -y, -z
@@ -251,151 +212,118 @@ def _xi(q: Array) -> Array:
 
 
 @numba.njit(cache=True)
-def _expq(w: Array, dt: float) -> Array:
-    """exp(½ ω Δt) as a unit quaternion."""
-    ang = _norm3(w) * dt
-    d = np.empty(4)
-    if ang < 1e-10:
-        d[0] = 1.0
-        d[1], d[2], d[3] = 0.5 * dt * w[0], 0.5 * dt * w[1], 0.5 * dt * w[2]
-    else:
-        s = math.sin(0.5 * ang) / _norm3(w)
-        d[0] = math.cos(0.5 * ang)
-        d[1], d[2], d[3] = s * w[0], s * w[1], s * w[2]
-    return d
-
-
-@numba.njit(cache=True)
 def constraint_and_jacobian(x: Array) -> tuple[float, Array]:
-    """``h = Y_U · Z_L`` and ``∂h/∂x`` (8,), for unit quaternions in ``x``."""
-    w, a, b, c = x[0], x[1], x[2], x[3]
-    yu = np.array([2 * (a * b - w * c), 1 - 2 * (a * a + c * c), 2 * (b * c + w * a)])
-    dyu = np.empty((3, 4))  # columns ∂Y/∂w, ∂Y/∂x, ∂Y/∂y, ∂Y/∂z
-    dyu[0, 0], dyu[1, 0], dyu[2, 0] = -2 * c, 0.0, 2 * a
-    dyu[0, 1], dyu[1, 1], dyu[2, 1] = 2 * b, -4 * a, 2 * w
-    dyu[0, 2], dyu[1, 2], dyu[2, 2] = 2 * a, 0.0, 2 * c
-    dyu[0, 3], dyu[1, 3], dyu[2, 3] = -2 * w, -4 * c, 2 * b
-    w, a, b, c = x[4], x[5], x[6], x[7]
-    zl = np.array([2 * (a * c + w * b), 2 * (b * c - w * a), 1 - 2 * (a * a + b * b)])
-    dzl = np.empty((3, 4))
-    dzl[0, 0], dzl[1, 0], dzl[2, 0] = 2 * b, -2 * a, 0.0
-    dzl[0, 1], dzl[1, 1], dzl[2, 1] = 2 * c, -2 * w, -4 * a
-    dzl[0, 2], dzl[1, 2], dzl[2, 2] = 2 * w, 2 * c, -4 * b
-    dzl[0, 3], dzl[1, 3], dzl[2, 3] = 2 * a, 2 * b, 0.0
-    h = yu[0] * zl[0] + yu[1] * zl[1] + yu[2] * zl[2]
+    """``h = Y_U · Z_L`` and ``∂h/∂x`` (8,), for unit quaternions in ``x`` (test helper over
+    the step's own :func:`~threedarm_gui.core.ekf_math.constraint_gradients`)."""
+    h, gu, gl = constraint_gradients(_load4(x, 0), _load4(x, 4))
     jac = np.empty(8)
     for j in range(4):
-        jac[j] = dyu[0, j] * zl[0] + dyu[1, j] * zl[1] + dyu[2, j] * zl[2]
-        jac[4 + j] = dzl[0, j] * yu[0] + dzl[1, j] * yu[1] + dzl[2, j] * yu[2]
+        jac[j] = gu[j]
+        jac[4 + j] = gl[j]
     return h, jac
 
 
 @numba.njit(cache=True)
 def transition_matrix(w_u: Array, w_l: Array, dt: float) -> Array:
     """The exact 8×8 state transition ``F`` for body rates ``w_u``, ``w_l`` (rad/s)."""
+    buf = np.zeros(32)
+    _fill_right_mult(buf, 0, q_exp((w_u[0], w_u[1], w_u[2]), dt))
+    _fill_right_mult(buf, 16, q_exp((w_l[0], w_l[1], w_l[2]), dt))
     f = np.zeros((8, 8))
-    f[:4, :4] = _right_mult_matrix(_expq(w_u, dt))
-    f[4:, 4:] = _right_mult_matrix(_expq(w_l, dt))
+    for i in range(4):
+        for j in range(4):
+            f[i, j] = buf[4 * i + j]
+            f[4 + i, 4 + j] = buf[16 + 4 * i + j]
     return f
 
 
 @numba.njit(cache=True)
-def _scalar_update(x: Array, p: Array, jac: Array, innov: float, r: float) -> None:
-    ph = p @ jac
-    s = jac @ ph + r
-    k = ph / s
+def _predict_covariance(p: Array, aux: Array, x: Array, sig_theta: float) -> None:
+    """``P ← F P Fᵀ + Q`` with block-diagonal F (in the work area) and
+    ``Q = ¼ σ_θ (I − q qᵀ)`` per block (``Ξ Ξᵀ = I − q qᵀ``), in place."""
+    w0 = A_WORK
     for i in range(8):
-        x[i] += k[i] * innov
+        fo = w0 + (W_FU if i < 4 else W_FL) + 4 * (i % 4)
+        b = 0 if i < 4 else 4
+        for j in range(8):
+            acc = 0.0
+            for k in range(4):
+                acc += aux[fo + k] * p[b + k, j]
+            aux[w0 + W_T + 8 * i + j] = acc
     for i in range(8):
         for j in range(8):
-            p[i, j] -= k[i] * ph[j]
+            fo = w0 + (W_FU if j < 4 else W_FL) + 4 * (j % 4)
+            b = 0 if j < 4 else 4
+            acc = 0.0
+            for k in range(4):
+                acc += aux[w0 + W_T + 8 * i + b + k] * aux[fo + k]
+            if (i < 4) == (j < 4):
+                acc += 0.25 * sig_theta * ((1.0 if i == j else 0.0) - x[i] * x[j])
+            p[i, j] = acc
 
 
 @numba.njit(cache=True)
-def _unit_update(x: Array, p: Array, idx: int, innov: float, r: float) -> None:
-    """Scalar update with ``H = e_idx`` (a measured state component), allocation-free."""
+def _unit_update(x: Array, p: Array, aux: Array, idx: int, innov: float, r: float) -> None:
+    """Scalar update with ``H = e_idx`` (a measured state component)."""
+    col = A_WORK + W_COL
     s = p[idx, idx] + r
     for i in range(8):
-        x[i] += p[i, idx] / s * innov
-    # P ← P − P[:, idx] P[idx, :] / s, using the old column (symmetric P).
-    col = np.empty(8)
+        aux[col + i] = p[i, idx]
     for i in range(8):
-        col[i] = p[i, idx]
-    for i in range(8):
-        ki = col[i] / s
+        ki = aux[col + i] / s
+        x[i] += ki * innov
         for j in range(8):
-            p[i, j] -= ki * col[j]
+            p[i, j] -= ki * aux[col + j]
 
 
 @numba.njit(cache=True)
-def _predict_covariance(p: Array, fu: Array, fl: Array, q: Array) -> None:
-    """``P ← F P Fᵀ + Q`` for block-diagonal ``F = diag(fu, fl)`` (4×4 blocks), in place."""
-    t = np.empty((8, 8))
+def _row_update(x: Array, p: Array, aux: Array, innov: float, r: float) -> None:
+    """Scalar update with the Jacobian row stored in the work area."""
+    jac = A_WORK + W_JAC
+    ph = A_WORK + W_PH
+    s = r
     for i in range(8):
-        b = 0 if i < 4 else 4
-        f = fu if i < 4 else fl
+        acc = 0.0
         for j in range(8):
-            acc = 0.0
-            for k in range(4):
-                acc += f[i - b, k] * p[b + k, j]
-            t[i, j] = acc
+            acc += p[i, j] * aux[jac + j]
+        aux[ph + i] = acc
+        s += aux[jac + i] * acc
     for i in range(8):
+        ki = aux[ph + i] / s
+        x[i] += ki * innov
         for j in range(8):
-            b = 0 if j < 4 else 4
-            f = fu if j < 4 else fl
-            acc = 0.0
-            for k in range(4):
-                acc += t[i, b + k] * f[j - b, k]
-            p[i, j] = acc + q[i, j]
-
-
-@numba.njit(cache=True)
-def _segment_inputs(
-    acc: Array, gyr: Array, mag: Array, s2s: Array, bias: Array
-) -> tuple[Array, Array, Array]:
-    r = _rotmat(s2s)
-    return r @ acc, r @ (gyr - bias), r @ mag
+            p[i, j] -= ki * aux[ph + j]
 
 
 @numba.njit(cache=True)
 def _measure(
-    f: Array,
-    m: Array,
-    q_pred_gb: Array,
-    q_enu_gb: Array,
-    aux: Array,
-    params: Array,
-    k: int,
-    tilt_only: bool,
-) -> tuple[Array, bool]:
+    f: V3, m: V3, q_pred: Q4, q_gb: Q4, aux: Array, params: Array, k: int, tilt_only: bool
+) -> tuple[Q4, bool]:
     """TRIAD measurement ``q_GB_seg`` of segment ``k`` (0 upper, 1 lower) from segment-frame
-    f and m, with magnetic gating against that sensor's still-pose field. ``tilt_only``
-    replaces the field by the predicted one, so the measurement carries inclination only."""
+    ``f`` and ``m``, gated against that sensor's field references. ``tilt_only`` replaces
+    the field by the predicted one, so the measurement carries inclination only."""
     use_mag = params[P_USE_MAG] > 0.5 and not tilt_only
-    mnorm = _norm3(m)
     ref_norm = aux[A_REF_NORM + k]
     if use_mag and ref_norm > 0.0:
-        up = f / _norm3(f)
-        dip = math.asin(max(-1.0, min(1.0, -(m[0] * up[0] + m[1] * up[1] + m[2] * up[2]) / mnorm)))
+        mn = v_norm(m)
+        up = v_scale(f, 1.0 / v_norm(f))
+        dip = math.asin(max(-1.0, min(1.0, -v_dot(m, up) / mn)))
         if (
-            abs(mnorm / ref_norm - 1.0) > params[P_MAG_NORM_TOL]
+            abs(mn / ref_norm - 1.0) > params[P_MAG_NORM_TOL]
             or abs(dip - aux[A_REF_DIP + k]) > params[P_MAG_DIP_TOL]
         ):
             use_mag = False
-    q_enu_seg_pred = _qmul(q_enu_gb, q_pred_gb)
     if not use_mag:
         # Field predicted from the current estimate: TRIAD then measures inclination only.
-        m_enu = np.array([0.0, 1.0, -1.0])
-        m = _rotmat(q_enu_seg_pred).T @ m_enu
-    q_enu_seg = triad_kernel(f, m)
-    z = _qmul(_qconj(q_enu_gb), q_enu_seg)
-    if z[0] * q_pred_gb[0] + z[1] * q_pred_gb[1] + z[2] * q_pred_gb[2] + z[3] * q_pred_gb[3] < 0:
-        z = -z
+        m = q_rotate_inv(q_mul(q_gb, q_pred), (0.0, 1.0, -1.0))
+    z = q_mul(q_conj(q_gb), triad(f, m))
+    if q_dot(z, q_pred) < 0.0:
+        z = (-z[0], -z[1], -z[2], -z[3])
     return z, use_mag
 
 
 @numba.njit(cache=True)
-def _hard_iron_accumulate(aux: Array, params: Array, dt: float, m: Array, k: int) -> None:
+def _hard_iron_accumulate(aux: Array, params: Array, dt: float, m: V3, k: int) -> None:
     """Add one field reading ``m`` (µT, sensor axes) of sensor ``k`` to its sphere fit.
 
     ``|m|² = 2 m·h + c`` is linear in the hard iron ``h`` and ``c``; the normal equations
@@ -404,8 +332,8 @@ def _hard_iron_accumulate(aux: Array, params: Array, dt: float, m: Array, k: int
     lam = math.exp(-dt / params[P_HI_TAU])
     s0 = A_FIT_S + 16 * k
     g0 = A_FIT_G + 4 * k
-    phi = np.array([2.0 * m[0], 2.0 * m[1], 2.0 * m[2], 1.0])
-    y = m[0] * m[0] + m[1] * m[1] + m[2] * m[2]
+    phi = (2.0 * m[0], 2.0 * m[1], 2.0 * m[2], 1.0)
+    y = v_dot(m, m)
     for i in range(4):
         aux[g0 + i] = lam * aux[g0 + i] + phi[i] * y
         for j in range(4):
@@ -416,7 +344,7 @@ def _hard_iron_accumulate(aux: Array, params: Array, dt: float, m: Array, k: int
 def _hard_iron_solve(aux: Array, calib: Array, params: Array) -> None:
     """Solve both sphere fits where the field has been seen from enough directions (spread
     of ``m`` about its mean ≥ ``hard_iron_min_spread`` × |B| along every axis), then re-derive
-    that sensor's magnetic references."""
+    that sensor's magnetic references. Runs every 50 steps, so it may allocate."""
     for kk in range(2):
         s_ = aux[A_FIT_S + 16 * kk : A_FIT_S + 16 * kk + 16].reshape(4, 4).copy()
         g = aux[A_FIT_G + 4 * kk : A_FIT_G + 4 * kk + 4].copy()
@@ -429,11 +357,10 @@ def _hard_iron_solve(aux: Array, calib: Array, params: Array) -> None:
         if ref <= 0.0 or np.linalg.eigvalsh(cov)[0] < (params[P_HI_EXCITATION] * ref) ** 2:
             continue
         sol = np.linalg.solve(s_, g)
-        h = sol[:3]
-        radius2 = sol[3] + h[0] * h[0] + h[1] * h[1] + h[2] * h[2]
+        radius2 = sol[3] + sol[0] ** 2 + sol[1] ** 2 + sol[2] ** 2
         if radius2 <= 0.0 or abs(math.sqrt(radius2) / ref - 1.0) > 0.5:
             continue
-        aux[A_HARD_IRON + 3 * kk : A_HARD_IRON + 3 * kk + 3] = h
+        _store3(aux, A_HARD_IRON + 3 * kk, (sol[0], sol[1], sol[2]))
         aux[A_HI_VALID + kk] = 1.0
         _rederive_references(aux, calib, kk)
 
@@ -443,18 +370,14 @@ def _rederive_references(aux: Array, calib: Array, k: int) -> None:
     """GB as sensor ``k``'s magnetometer sees it, and the field's norm and dip, from the
     still-pose readings with the current hard iron removed (at the still pose the segment is
     aligned with GB by definition)."""
-    s2s = calib[C_S2S_U + 4 * k : C_S2S_U + 4 * k + 4]
-    r = _rotmat(s2s)
-    f = r @ calib[C_STILL_F + 3 * k : C_STILL_F + 3 * k + 3]
-    m = r @ (
-        calib[C_STILL_M + 3 * k : C_STILL_M + 3 * k + 3]
-        - aux[A_HARD_IRON + 3 * k : A_HARD_IRON + 3 * k + 3]
-    )
-    aux[A_QGB + 4 * k : A_QGB + 4 * k + 4] = triad_kernel(f, m)
-    mn = _norm3(m)
-    up = f / _norm3(f)
+    s2s = _load4(calib, C_S2S_U + 4 * k)
+    f = q_rotate(s2s, _load3(calib, C_STILL_F + 3 * k))
+    m = q_rotate(s2s, v_sub(_load3(calib, C_STILL_M + 3 * k), _load3(aux, A_HARD_IRON + 3 * k)))
+    _store4(aux, A_QGB + 4 * k, triad(f, m))
+    mn = v_norm(m)
+    up = v_scale(f, 1.0 / v_norm(f))
     aux[A_REF_NORM + k] = mn
-    aux[A_REF_DIP + k] = math.asin(-(m[0] * up[0] + m[1] * up[1] + m[2] * up[2]) / mn)
+    aux[A_REF_DIP + k] = math.asin(-v_dot(m, up) / mn)
 
 
 @numba.njit(cache=True)
@@ -473,130 +396,142 @@ def ekf_step(
     params: Array,
 ) -> None:
     """One EKF cycle in place: predict with the gyros over ``dt`` (s), update with TRIAD and
-    the elbow constraint. Inputs are raw sensor-frame readings (m/s², rad/s, µT)."""
-    if aux[A_INIT] < 0.5:
+    the elbow constraint. Inputs are raw sensor-frame readings (m/s², rad/s, µT), each (3,);
+    ``aux`` must have ``N_AUX_TOTAL`` entries (state of the helpers and scratch space)."""
+    first = aux[A_INIT] < 0.5
+    if first:
         aux[A_QGB : A_QGB + 4] = calib[C_QGB : C_QGB + 4]
         aux[A_QGB + 4 : A_QGB + 8] = calib[C_QGB_L : C_QGB_L + 4]
         for k in range(2):
             aux[A_REF_NORM + k] = calib[C_MAG_NORM + k]
             aux[A_REF_DIP + k] = calib[C_MAG_DIP + k]
+    raw_mu = (mag_u[0], mag_u[1], mag_u[2])
+    raw_ml = (mag_l[0], mag_l[1], mag_l[2])
     if params[P_USE_HI] > 0.5 and calib[C_HAS_STILL] > 0.5 and dt > 0.0:
-        _hard_iron_accumulate(aux, params, dt, mag_u, 0)
-        _hard_iron_accumulate(aux, params, dt, mag_l, 1)
+        _hard_iron_accumulate(aux, params, dt, raw_mu, 0)
+        _hard_iron_accumulate(aux, params, dt, raw_ml, 1)
         aux[A_FIT_COUNT] += 1.0
         if aux[A_FIT_COUNT] >= 50.0:
             aux[A_FIT_COUNT] = 0.0
             _hard_iron_solve(aux, calib, params)
-    q_enu_gb = aux[A_QGB : A_QGB + 4].copy()
-    q_enu_gb_l = aux[A_QGB + 4 : A_QGB + 8].copy()
-    f_u, w_u, m_u = _segment_inputs(
-        acc_u, gyr_u, mag_u - aux[A_HARD_IRON : A_HARD_IRON + 3],
-        calib[C_S2S_U : C_S2S_U + 4], calib[C_BIAS_U : C_BIAS_U + 3],
-    )  # fmt: skip
-    f_l, w_l, m_l = _segment_inputs(
-        acc_l, gyr_l, mag_l - aux[A_HARD_IRON + 3 : A_HARD_IRON + 6],
-        calib[C_S2S_L : C_S2S_L + 4], calib[C_BIAS_L : C_BIAS_L + 3],
-    )  # fmt: skip
-    if aux[A_INIT] < 0.5:
+    qgb_u = _load4(aux, A_QGB)
+    qgb_l = _load4(aux, A_QGB + 4)
+    s2s_u = _load4(calib, C_S2S_U)
+    s2s_l = _load4(calib, C_S2S_L)
+    f_u = q_rotate(s2s_u, (acc_u[0], acc_u[1], acc_u[2]))
+    w_u = q_rotate(s2s_u, v_sub((gyr_u[0], gyr_u[1], gyr_u[2]), _load3(calib, C_BIAS_U)))
+    m_u = q_rotate(s2s_u, v_sub(raw_mu, _load3(aux, A_HARD_IRON)))
+    f_l = q_rotate(s2s_l, (acc_l[0], acc_l[1], acc_l[2]))
+    w_l = q_rotate(s2s_l, v_sub((gyr_l[0], gyr_l[1], gyr_l[2]), _load3(calib, C_BIAS_L)))
+    m_l = q_rotate(s2s_l, v_sub(raw_ml, _load3(aux, A_HARD_IRON + 3)))
+    if first:
         # Initial state from the first TRIAD solution (thesis App. B had 8 entries for 9
         # states), inclination only: recordings start in the calibration pose, whose heading
         # is GB's by definition and known far better (averaged) than from one noisy sample.
-        ident = np.array([1.0, 0.0, 0.0, 0.0])
-        x[:4], _ = _measure(f_u, m_u, ident, q_enu_gb, aux, params, 0, True)
-        x[4:], _ = _measure(f_l, m_l, ident, q_enu_gb_l, aux, params, 1, True)
+        ident = (1.0, 0.0, 0.0, 0.0)
+        z, _ = _measure(f_u, m_u, ident, qgb_u, aux, params, 0, True)
+        _store4(x, 0, z)
+        z, _ = _measure(f_l, m_l, ident, qgb_l, aux, params, 1, True)
+        _store4(x, 4, z)
         p[:, :] = 0.0
         for i in range(8):
             p[i, i] = params[P_P0]
-        aux[A_PREV_W_U : A_PREV_W_U + 3] = w_u
-        aux[A_PREV_W_L : A_PREV_W_L + 3] = w_l
-        for k in range(2):
-            base = A_LP + 6 * k
-            src = f_u if k == 0 else f_l
-            aux[base : base + 3] = src
-            aux[base + 3 : base + 6] = src
+        _store3(aux, A_PREV_W_U, w_u)
+        _store3(aux, A_PREV_W_L, w_l)
+        for i in range(3):
+            aux[A_LP + i] = aux[A_LP + 3 + i] = f_u[i]
+            aux[A_LP + 6 + i] = aux[A_LP + 9 + i] = f_l[i]
         aux[A_INIT] = 1.0
         return
 
     # ---- predict: q ← q ⊗ exp(½ω dt), P ← F P Fᵀ + Q
-    fu = _right_mult_matrix(_expq(w_u, dt))
-    fl = _right_mult_matrix(_expq(w_l, dt))
-    x[:4] = fu @ x[:4]
-    x[4:] = fl @ x[4:]
+    d_u = q_exp(w_u, dt)
+    d_l = q_exp(w_l, dt)
+    _fill_right_mult(aux, A_WORK + W_FU, d_u)
+    _fill_right_mult(aux, A_WORK + W_FL, d_l)
+    q_u = q_mul(_load4(x, 0), d_u)
+    q_l = q_mul(_load4(x, 4), d_l)
+    _store4(x, 0, q_u)
+    _store4(x, 4, q_l)
     sig_theta = params[P_GYRO_NOISE] ** 2 * dt + (params[P_BIAS_SIGMA] * dt) ** 2
-    q = np.zeros((8, 8))
-    xi_u = _xi(x[:4])
-    xi_l = _xi(x[4:])
-    q[:4, :4] = 0.25 * sig_theta * (xi_u @ xi_u.T)
-    q[4:, 4:] = 0.25 * sig_theta * (xi_l @ xi_l.T)
-    _predict_covariance(p, fu, fl, q)
+    _predict_covariance(p, aux, x, sig_theta)
 
     # ---- remove the arm's own acceleration from the accelerometers (fixed shoulder pivot)
     if params[P_COMPENSATE] > 0.5 and dt > 0.0:
-        dw_u = (w_u - aux[A_PREV_W_U : A_PREV_W_U + 3]) / dt
-        dw_l = (w_l - aux[A_PREV_W_L : A_PREV_W_L + 3]) / dt
-        r_u = calib[C_R_U : C_R_U + 3]
-        r_l = calib[C_R_L : C_R_L + 3]
-        e_u = calib[C_ELBOW : C_ELBOW + 3]
-        a_u = _cross(dw_u, r_u) + _cross(w_u, _cross(w_u, r_u))
-        a_e = _cross(dw_u, e_u) + _cross(w_u, _cross(w_u, e_u))
+        dw_u = v_scale(v_sub(w_u, _load3(aux, A_PREV_W_U)), 1.0 / dt)
+        dw_l = v_scale(v_sub(w_l, _load3(aux, A_PREV_W_L)), 1.0 / dt)
+        r_u = _load3(calib, C_R_U)
+        r_l = _load3(calib, C_R_L)
+        e_u = _load3(calib, C_ELBOW)
+        a_u = v_add(v_cross(dw_u, r_u), v_cross(w_u, v_cross(w_u, r_u)))
+        a_e = v_add(v_cross(dw_u, e_u), v_cross(w_u, v_cross(w_u, e_u)))
         # Elbow acceleration from the upper-arm frame into the forearm frame.
-        a_e_l = _rotmat(x[4:]).T @ (_rotmat(x[:4]) @ a_e)
-        a_l = a_e_l + _cross(dw_l, r_l) + _cross(w_l, _cross(w_l, r_l))
-        f_u = f_u - a_u
-        f_l = f_l - a_l
-    aux[A_PREV_W_U : A_PREV_W_U + 3] = w_u
-    aux[A_PREV_W_L : A_PREV_W_L + 3] = w_l
+        a_e_l = q_rotate_inv(q_l, q_rotate(q_u, a_e))
+        a_l = v_add(a_e_l, v_add(v_cross(dw_l, r_l), v_cross(w_l, v_cross(w_l, r_l))))
+        f_u = v_sub(f_u, a_u)
+        f_l = v_sub(f_l, a_l)
+    _store3(aux, A_PREV_W_U, w_u)
+    _store3(aux, A_PREV_W_L, w_l)
 
     if params[P_USE_LP] > 0.5:
-        for k in range(2):
-            base = A_LP + 6 * k
-            src = f_u if k == 0 else f_l
-            y = params[P_LP_B0] * src + params[P_LP_B1] * aux[base : base + 3]
-            y -= params[P_LP_A1] * aux[base + 3 : base + 6]
-            aux[base : base + 3] = src
-            aux[base + 3 : base + 6] = y
-            if k == 0:
-                f_u = y
-            else:
-                f_l = y
+        b0, b1, a1 = params[P_LP_B0], params[P_LP_B1], params[P_LP_A1]
+        o = A_LP
+        yu = (
+            b0 * f_u[0] + b1 * aux[o] - a1 * aux[o + 3],
+            b0 * f_u[1] + b1 * aux[o + 1] - a1 * aux[o + 4],
+            b0 * f_u[2] + b1 * aux[o + 2] - a1 * aux[o + 5],
+        )
+        _store3(aux, o, f_u)
+        _store3(aux, o + 3, yu)
+        o = A_LP + 6
+        yl = (
+            b0 * f_l[0] + b1 * aux[o] - a1 * aux[o + 3],
+            b0 * f_l[1] + b1 * aux[o + 1] - a1 * aux[o + 4],
+            b0 * f_l[2] + b1 * aux[o + 2] - a1 * aux[o + 5],
+        )
+        _store3(aux, o, f_l)
+        _store3(aux, o + 3, yl)
+        f_u, f_l = yu, yl
 
     # ---- TRIAD measurements, noise inflated by residual acceleration and rotation rate
     for k in range(2):
         fk = f_u if k == 0 else f_l
         mk = m_u if k == 0 else m_l
         wk = w_u if k == 0 else w_l
-        fn = _norm3(fk)
-        if fn < 1.0 or _norm3(_cross(fk, mk)) < 1e-6 * fn * _norm3(mk):
+        qg = qgb_u if k == 0 else qgb_l
+        fn = v_norm(fk)
+        if fn < 1.0 or v_norm(v_cross(fk, mk)) < 1e-6 * fn * v_norm(mk):
             continue  # free fall or field along gravity: no usable measurement
         dev = abs(fn - GRAVITY_M_S2) / params[P_ACC_TOL]
-        rate = _norm3(wk) / params[P_GYR_TOL]
+        rate = v_norm(wk) / params[P_GYR_TOL]
         inflate = 1.0 + dev * dev + rate * rate
         # Inclination from the accelerometer (fast), heading from the magnetometer (slow:
         # uncalibrated hard iron and disturbances make it the less reliable direction).
-        qg = q_enu_gb if k == 0 else q_enu_gb_l
-        z, _ = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, aux, params, k, True)
+        z, _ = _measure(fk, mk, _load4(x, 4 * k), qg, aux, params, k, True)
         r = params[P_SIGMA_Q] ** 2 * inflate
         for i in range(4):
-            _unit_update(x, p, 4 * k + i, z[i] - x[4 * k + i], r)
-        z, used = _measure(fk, mk, x[4 * k : 4 * k + 4], qg, aux, params, k, False)
+            _unit_update(x, p, aux, 4 * k + i, z[i] - x[4 * k + i], r)
+        z, used = _measure(fk, mk, _load4(x, 4 * k), qg, aux, params, k, False)
         aux[A_MAG_U + k] = 1.0 if used else 0.0
         if used:
             r = params[P_SIGMA_H] ** 2 * inflate
             if params[P_USE_HI] > 0.5 and calib[C_HAS_STILL] > 0.5 and aux[A_HI_VALID + k] < 0.5:
                 r *= 900.0  # hard iron not known yet: the field's direction is only roughly right
             for i in range(4):
-                _unit_update(x, p, 4 * k + i, z[i] - x[4 * k + i], r)
+                _unit_update(x, p, aux, 4 * k + i, z[i] - x[4 * k + i], r)
 
     # ---- elbow constraint Y_U · Z_L = 0 as a pseudo-measurement
     if params[P_USE_CONSTRAINT] > 0.5:
-        h, jac = constraint_and_jacobian(x)
-        _scalar_update(x, p, jac, -h, params[P_SIGMA_C] ** 2)
+        h, gu, gl = constraint_gradients(_load4(x, 0), _load4(x, 4))
+        for j in range(4):
+            aux[A_WORK + W_JAC + j] = gu[j]
+            aux[A_WORK + W_JAC + 4 + j] = gl[j]
+        _row_update(x, p, aux, -h, params[P_SIGMA_C] ** 2)
         aux[A_CONSTRAINT] = h
 
     # ---- renormalise (the additive update leaves the unit sphere slightly)
-    for k in range(2):
-        n = math.sqrt(np.sum(x[4 * k : 4 * k + 4] ** 2))
-        x[4 * k : 4 * k + 4] /= n
+    _store4(x, 0, q_normalize(_load4(x, 0)))
+    _store4(x, 4, q_normalize(_load4(x, 4)))
 
 
 @numba.njit(cache=True)
@@ -620,9 +555,11 @@ def ekf_run(
     for i in range(t.shape[0]):
         dt = t[i] - t_prev if t_prev == t_prev else 0.0
         ekf_step(
-            x, p, aux, dt, acc_u[i], gyr_u[i], mag_u[i], acc_l[i], gyr_l[i], mag_l[i], calib, params
-        )
-        out[i] = x
+            x, p, aux, dt, acc_u[i], gyr_u[i], mag_u[i], acc_l[i], gyr_l[i], mag_l[i],
+            calib, params,
+        )  # fmt: skip
+        for j in range(8):
+            out[i, j] = x[j]
         t_prev = t[i]
 
 

@@ -222,7 +222,7 @@ class _EkfRunner:
         self.params_vec = params.vector(rate_hz)
         self.x = np.zeros(8)
         self.p = np.zeros((8, 8))
-        self.aux = np.zeros(arm_ekf.N_AUX)
+        self.aux = np.zeros(arm_ekf.N_AUX_TOTAL)
         self.t_prev = math.nan
 
     def step(self, t: float, u: tuple[Array, Array, Array], lo: tuple[Array, Array, Array]) -> None:
