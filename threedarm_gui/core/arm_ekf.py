@@ -69,8 +69,8 @@ GRAVITY_M_S2 = 9.81
 P_GYRO_NOISE, P_BIAS_SIGMA, P_SIGMA_Q, P_SIGMA_C, P_ACC_TOL, P_GYR_TOL = range(6)
 P_MAG_NORM_TOL, P_MAG_DIP_TOL, P_USE_CONSTRAINT, P_COMPENSATE, P_USE_MAG = range(6, 11)
 P_LP_B0, P_LP_B1, P_LP_A1, P_USE_LP, P_P0, P_SIGMA_H = range(11, 17)
-P_HI_TAU, P_HI_EXCITATION, P_USE_HI = range(17, 20)
-N_PARAMS = 20
+P_HI_TAU, P_HI_EXCITATION, P_USE_HI, P_NORM_TOL_HI, P_DIP_TOL_HI = range(17, 22)
+N_PARAMS = 22
 
 # Calibration vector layout: q_enu_gb(4) s2s_U(4) s2s_L(4) bias_U(3) bias_L(3) r_U(3)
 # r_L(3) elbow_U(3) mag_norm(U, L) dip(U, L)
@@ -125,6 +125,9 @@ class ArmEkfParams:
     estimate_hard_iron: bool = True
     hard_iron_tau_s: float = 120.0
     hard_iron_min_spread: float = 0.2
+    #: Tighter field gates once the hard iron is known (the corrected norm is then steady).
+    mag_norm_tolerance_calibrated: float = 0.03
+    mag_dip_tolerance_calibrated_rad: float = math.radians(2.5)
 
     def vector(self, rate_hz: float) -> Array:
         """The flat parameter vector the kernel reads."""
@@ -150,6 +153,8 @@ class ArmEkfParams:
         v[P_HI_TAU] = self.hard_iron_tau_s
         v[P_HI_EXCITATION] = self.hard_iron_min_spread
         v[P_USE_HI] = float(self.estimate_hard_iron)
+        v[P_NORM_TOL_HI] = self.mag_norm_tolerance_calibrated
+        v[P_DIP_TOL_HI] = self.mag_dip_tolerance_calibrated_rad
         return v
 
 
@@ -308,10 +313,10 @@ def _measure(
         mn = v_norm(m)
         up = v_scale(f, 1.0 / v_norm(f))
         dip = math.asin(max(-1.0, min(1.0, -v_dot(m, up) / mn)))
-        if (
-            abs(mn / ref_norm - 1.0) > params[P_MAG_NORM_TOL]
-            or abs(dip - aux[A_REF_DIP + k]) > params[P_MAG_DIP_TOL]
-        ):
+        known = aux[A_HI_VALID + k] > 0.5
+        norm_tol = params[P_NORM_TOL_HI] if known else params[P_MAG_NORM_TOL]
+        dip_tol = params[P_DIP_TOL_HI] if known else params[P_MAG_DIP_TOL]
+        if abs(mn / ref_norm - 1.0) > norm_tol or abs(dip - aux[A_REF_DIP + k]) > dip_tol:
             use_mag = False
     if not use_mag:
         # Field predicted from the current estimate: TRIAD then measures inclination only.
@@ -408,8 +413,15 @@ def ekf_step(
     raw_mu = (mag_u[0], mag_u[1], mag_u[2])
     raw_ml = (mag_l[0], mag_l[1], mag_l[2])
     if params[P_USE_HI] > 0.5 and calib[C_HAS_STILL] > 0.5 and dt > 0.0:
-        _hard_iron_accumulate(aux, params, dt, raw_mu, 0)
-        _hard_iron_accumulate(aux, params, dt, raw_ml, 1)
+        for k in range(2):
+            raw = raw_mu if k == 0 else raw_ml
+            # Once the hard iron is known, a reading whose corrected norm is off is a
+            # disturbance: keep it out of the fit so a magnet cannot drag the estimate.
+            if aux[A_HI_VALID + k] > 0.5:
+                mc = v_norm(v_sub(raw, _load3(aux, A_HARD_IRON + 3 * k)))
+                if abs(mc / aux[A_REF_NORM + k] - 1.0) > params[P_NORM_TOL_HI]:
+                    continue
+            _hard_iron_accumulate(aux, params, dt, raw, k)
         aux[A_FIT_COUNT] += 1.0
         if aux[A_FIT_COUNT] >= 50.0:
             aux[A_FIT_COUNT] = 0.0
