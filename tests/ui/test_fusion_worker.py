@@ -33,6 +33,8 @@ class FakeTracker:
     def push(self, s: ImuSample) -> list[Pose]:
         if s.t < 0:
             raise RuntimeError("negative time")
+        if s.t > 1e6:
+            raise ValueError("moved during the still pose")
         self.n += 1
         if self.n > 10:
             self.phase = "tracking"
@@ -105,5 +107,25 @@ def test_reset_starts_a_new_tracker(qtbot: Any) -> None:
     q.put(sample(1.0))
     qtbot.waitUntil(lambda: len(made) == 2 and w.processed == 21, timeout=5000)
     assert made[-1].n == 1
+    w.request_stop()
+    assert w.wait(3000)
+
+
+def test_a_bad_input_restarts_tracking_with_a_message(qtbot: Any) -> None:
+    made: list[FakeTracker] = []
+
+    def factory() -> FakeTracker:
+        made.append(FakeTracker())
+        return made[-1]
+
+    q = SampleQueue()
+    w = FusionWorker(q, factory)
+    with qtbot.waitSignal(w.notice, timeout=5000) as sig:
+        w.start()
+        q.put(sample(2e6))
+    assert sig.args[0].startswith("Tracking restarted: moved")
+    q.put(sample(0.5))
+    qtbot.waitUntil(lambda: w.processed == 1 and len(made) == 2, timeout=5000)
+    assert w.isRunning() and not w.failed
     w.request_stop()
     assert w.wait(3000)

@@ -202,3 +202,23 @@ def test_replay_of_a_threedarm_simulate_session_follows_the_truth(
     assert np.sqrt(np.mean(err**2)) < 0.08, "wrist within 8 cm RMS of the truth"
     window.replay_bar.slider.setValue(window.replay_bar.STEPS)
     assert window.replay_t == pytest.approx(data.t_end, abs=0.01)
+
+
+def test_moving_during_the_still_pose_restarts_tracking_and_says_why(
+    window: MainWindow, loop: qasync.QEventLoop
+) -> None:
+    """The simulated person moves at once (no still pose): the user is told, tracking waits
+    for a new still pose, and once the person stands still it calibrates."""
+
+    async def run() -> None:
+        window.still_s = STILL_S
+        await window.connect_simulated("free")
+        assert window.sim_arm is not None
+        window.sim_arm.act("free", still_s=0.0)  # moves right away: no still pose
+        await wait_for(lambda: bool(window.notices), 30, "the restart notice")
+        assert "still" in window.notices[0].lower()
+        assert window.live.worker.isRunning() and not window.errors
+        window.sim_arm.act("still")
+        await wait_for(lambda: window.live.worker.phase == "tracking", 30, "calibration")
+
+    loop.run_until_complete(asyncio.wait_for(run(), 90))

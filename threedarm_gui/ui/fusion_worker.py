@@ -80,7 +80,8 @@ class SampleQueue:
 class FusionWorker(QThread):
     """Drains ``queue`` into ``tracker_factory()`` and fills ``poses`` and ``raw`` rings."""
 
-    error = Signal(str)
+    error = Signal(str)  # tracking stopped: shown in a message box
+    notice = Signal(str)  # tracking restarted after bad input: shown in the status bar
     phase_changed = Signal(str)
     calibrated = Signal(object)  # the tracker's BodyCalibration, once it has one
 
@@ -129,22 +130,32 @@ class FusionWorker(QThread):
             self._tracker = self._factory()
             while not self._stop.is_set():
                 if self._reset.is_set():
-                    self._reset.clear()
-                    self._tracker = self._factory()
-                    self._phase = ""
-                    self._calibration_sent = False
-                    self.poses.clear()
-                    for r in self.raw.values():
-                        r.clear()
+                    self._start_over()
                 batch = self.queue.drain(256)  # small batches: stop and reset stay responsive
                 if not batch:
                     time.sleep(self._poll_s)
                     continue
-                self._process(batch)
+                try:
+                    self._process(batch)
+                except ValueError as exc:
+                    # Bad input the user can fix (e.g. moved during the still pose): say so
+                    # and start over with a new tracker, which waits for a new still pose.
+                    log.warning("tracking restarted: %s", exc)
+                    self.notice.emit(f"Tracking restarted: {exc}")
+                    self._start_over()
         except Exception as exc:  # shown to the user by the main window, and logged
             log.exception("fusion worker failed")
             self.failed = True
             self.error.emit(f"Tracking stopped: {type(exc).__name__}: {exc}")
+
+    def _start_over(self) -> None:
+        self._reset.clear()
+        self._tracker = self._factory()
+        self._phase = ""
+        self._calibration_sent = False
+        self.poses.clear()
+        for r in self.raw.values():
+            r.clear()
 
     def _process(self, batch: list[tuple[ImuSample, float]]) -> None:
         tracker = self._tracker

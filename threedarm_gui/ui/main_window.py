@@ -79,6 +79,8 @@ class MainWindow(QMainWindow):
         self.sim_arm: SimulatedArm | None = None
         self.demo_movement = "free"  # what the one-click demo's simulated person does
         self.errors: list[str] = []
+        self.notices: list[str] = []
+        self._notice_time = -1e9
         self.frames = 0
         self._tasks: set[asyncio.Task[Any]] = set()
         self._discovery: Discovery | None = None
@@ -87,6 +89,7 @@ class MainWindow(QMainWindow):
 
         self.live = LiveSession(self._make_tracker_factory())
         self.live.error.connect(self.show_error)
+        self.live.worker.notice.connect(self.show_notice)
         self.live.worker.phase_changed.connect(self._on_phase)
         self.live.worker.calibrated.connect(self._on_calibrated)
         self.calibration: Any = None
@@ -290,6 +293,13 @@ class MainWindow(QMainWindow):
         self._boxes.append(box)
         box.show()
 
+    def show_notice(self, message: str) -> None:
+        """Something the user should know that needs no dialog (status bar + log)."""
+        log.warning("%s", message)
+        self.notices.append(message)
+        self._notice_time = time.monotonic()
+        self.statusBar().showMessage(message, 15000)
+
     def run_task(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task[Any]:
         """Run ``coro`` on the loop; an exception becomes ``show_error``."""
         task = asyncio.ensure_future(coro)
@@ -397,7 +407,10 @@ class MainWindow(QMainWindow):
         if phase == "tracking":
             self.statusBar().showMessage("Calibrated from the still pose: tracking.", 5000)
         elif phase == "still_pose":
-            self.statusBar().showMessage("Still pose: keep the arm hanging down, palm to thigh…")
+            msg = "Still pose: keep the arm hanging down, palm to thigh…"
+            if self.notices and time.monotonic() - self._notice_time < 10.0:
+                msg = f"{self.notices[-1]} — {msg}"  # keep the reason in view
+            self.statusBar().showMessage(msg)
 
     def _on_calibrated(self, calibration: Any) -> None:
         self.calibration = calibration

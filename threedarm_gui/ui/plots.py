@@ -46,6 +46,8 @@ class PlotsPanel(QWidget):
         for key, (label, _unit, _c) in QUANTITIES.items():
             self.quantity_box.addItem(label, key)
         self.pause_box = QCheckBox("Pause")
+        self.pause_box.setToolTip("Freeze the plots to zoom (wheel) and pan (drag) them")
+        self.time_label = QLabel("")
         self.window_box = QDoubleSpinBox()
         self.window_box.setRange(2.0, 120.0)
         self.window_box.setValue(10.0)
@@ -60,6 +62,7 @@ class PlotsPanel(QWidget):
             QLabel("Window"),
             self.window_box,
             self.pause_box,
+            self.time_label,
         ):
             bar.addWidget(w)
         bar.addStretch(1)
@@ -73,11 +76,16 @@ class PlotsPanel(QWidget):
         self.plots = (self.raw_plot, self.elbow_plot, self.wrist_plot, self.angle_plot)
         for p in self.plots[1:]:
             p.setXLink(self.raw_plot)
+        for p in self.plots[:-1]:
+            # The plots share the time axis: one bottom axis (each axis redraw costs a lot).
+            p.hideAxis("bottom")
         for p in self.plots:
             p.showGrid(x=True, y=True, alpha=0.25)
             p.addLegend(offset=(5, 5), labelTextSize="8pt", colCount=3)
             p.setClipToView(True)
             p.setDownsampling(auto=True, mode="peak")
+            p.setMenuEnabled(True)
+            p.getAxis("left").setWidth(48)  # fixed: tick labels changing width re-layout nothing
         self.raw_curves = [
             self.raw_plot.plot(pen=pg.mkPen(c, width=1), name=n)
             for c, n in zip(XYZ_PENS, "xyz", strict=True)
@@ -99,7 +107,13 @@ class PlotsPanel(QWidget):
         self.elbow_plot.setLabel("left", "elbow", units="m")
         self.wrist_plot.setLabel("left", "wrist", units="m")
         self.angle_plot.setLabel("left", "angle (°)")
-        self.angle_plot.setLabel("bottom", "time", units="s")
+        self.angle_plot.setLabel("bottom", "time relative to now (s)")
+        self._y_ranges: dict[int, tuple[float, float]] = {}
+        self.t_now = 0.0
+        for p in self.plots:
+            p.disableAutoRange()
+        self.raw_plot.setXRange(-self.window_s, 0.0, padding=0.0)
+        self.window_box.valueChanged.connect(self._on_window)
         self._update_raw_label()
         self.quantity_box.currentIndexChanged.connect(self._update_raw_label)
         self.sensor_box.currentIndexChanged.connect(self._update_raw_label)
@@ -132,16 +146,23 @@ class PlotsPanel(QWidget):
         self.raw_plot.setLabel("left", f"{self.sensor} {label.lower()} ({unit})")
 
     def _on_pause(self, paused: bool) -> None:
-        for p in self.plots:
-            p.enableAutoRange(y=not paused)
+        if not paused:  # back to following the newest data
+            self._y_ranges.clear()
+            self.raw_plot.setXRange(-self.window_s, 0.0, padding=0.0)
         self.paused_changed.emit(paused)
+
+    def _on_window(self, _value: float) -> None:
+        self.raw_plot.setXRange(-self.window_s, 0.0, padding=0.0)
 
     # -- data -----------------------------------------------------------------------------
     def show_data(self, raw: dict[str, Array], poses: Array, t_now: float | None = None) -> None:
         """Show the window ending at ``t_now`` (default: the newest time).
 
         ``raw[sensor]`` (n, 10): t, acc, gyr, mag; ``poses`` (m, ≥17) in the worker's
-        ``POSE_COLUMNS`` order.
+        ``POSE_COLUMNS`` order. The x axis is time relative to ``t_now`` (s, 0 = now) and
+        stays fixed while the data scroll: redrawing tick labels every frame would cost
+        more than the curves. The y ranges move only when the data leave them or shrink
+        to a fraction of them, for the same reason.
         """
         if self.paused:
             return
@@ -151,23 +172,48 @@ class PlotsPanel(QWidget):
             return
         t1 = float(max(times)) if t_now is None else t_now
         t0 = t1 - self.window_s
+        self.t_now = t1
+        self.time_label.setText(f"t = {t1:.1f} s")
         if r is not None and len(r):
             r = _window(r, t0, t1)
             c = QUANTITIES[self.quantity][2]
-            for i, curve in enumerate(self.raw_curves):
-                curve.setData(r[:, 0], r[:, c + i])
+            x = r[:, 0] - t1
+            ys = [r[:, c + i] for i in range(3)]
+            for curve, y in zip(self.raw_curves, ys, strict=True):
+                curve.setData(x, y, skipFiniteCheck=True)
+            self._follow_y(self.raw_plot, ys)
         if len(poses):
             p = _window(poses, t0, t1)
-            t = p[:, 0]
-            for i, curve in enumerate(self.elbow_curves):
-                curve.setData(t, p[:, 1 + i])
-            for i, curve in enumerate(self.wrist_curves):
-                curve.setData(t, p[:, 4 + i])
-            self.flexion_curve.setData(t, p[:, 15])
-            self.elevation_curve.setData(t, p[:, 16])
-        self.raw_plot.setXRange(t0, t1, padding=0.0)
+            x = p[:, 0] - t1
+            groups = (
+                (self.elbow_plot, self.elbow_curves, [p[:, 1 + i] for i in range(3)]),
+                (self.wrist_plot, self.wrist_curves, [p[:, 4 + i] for i in range(3)]),
+                (self.angle_plot, [self.flexion_curve, self.elevation_curve], [p[:, 15], p[:, 16]]),
+            )
+            for plot, curves, ys in groups:
+                for curve, y in zip(curves, ys, strict=True):
+                    curve.setData(x, y, skipFiniteCheck=True)
+                self._follow_y(plot, ys)
+
+    def _follow_y(self, plot: pg.PlotItem, ys: list[Array]) -> None:
+        finite = [y[np.isfinite(y)] for y in ys if len(y)]
+        finite = [y for y in finite if len(y)]
+        if not finite:
+            return
+        lo = float(min(y.min() for y in finite))
+        hi = float(max(y.max() for y in finite))
+        cur = self._y_ranges.get(id(plot))
+        if cur is not None:
+            span = cur[1] - cur[0]
+            if cur[0] <= lo and hi <= cur[1] and (hi - lo) > 0.4 * span:
+                return
+        pad = max(0.1 * (hi - lo), 1e-3)
+        rng = (lo - pad, hi + pad)
+        self._y_ranges[id(plot)] = rng
+        plot.setYRange(*rng, padding=0.0)
 
     def clear(self) -> None:
+        self._y_ranges.clear()
         for curve in (
             *self.raw_curves,
             *self.elbow_curves,
