@@ -143,7 +143,7 @@ def test_calibrate_swing_refines_a_turned_swing_plane(seed: int, tilt: float) ->
             qt.angle_between(again.upper_sensor_to_segment, r.calibration.upper_sensor_to_segment)
         )
         < 0.01
-    )  # noqa: E501
+    )
 
 
 def test_refinement_with_flexion_and_pronation_from_a_still_start() -> None:
@@ -202,7 +202,7 @@ def test_no_elbow_motion_keeps_the_swing_calibration_with_a_warning() -> None:
 
 
 def test_no_rest_in_the_calibration_pose_is_refused() -> None:
-    cfg, sim = _session(0, 0.0)
+    _, sim = _session(0, 0.0)
     r = calibrate_swing(sim.streams)  # type: ignore[attr-defined]
     assert r.swing_calibration is not None
     tipped = dataclasses.replace(
