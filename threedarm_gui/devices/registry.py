@@ -2,7 +2,9 @@
 
 The sensors panel lists the registered kinds and asks each one's ``Discovery`` for devices.
 A kind whose module cannot be imported (e.g. Bluetooth support missing on this machine) is
-listed as unavailable with the reason instead of breaking the app.
+listed as unavailable with the reason instead of breaking the app. A ``Discovery`` whose
+hardware is missing at scan time (no Bluetooth adapter…) raises ``DeviceUnavailableError``
+from ``discover``; the app then falls back to simulated sensors and says why.
 """
 
 from __future__ import annotations
@@ -17,6 +19,11 @@ from threedarm_gui.devices.base import Discovery
 log = logging.getLogger(__name__)
 
 DiscoveryFactory = Callable[[], Discovery]
+
+
+class DeviceUnavailableError(RuntimeError):
+    """This kind of device cannot be used on this computer now; the message (one line,
+    for the user) says why."""
 
 
 @dataclass(frozen=True)
@@ -54,8 +61,9 @@ def kinds() -> list[DeviceKind]:
 
 
 def create(name: str) -> Discovery:
-    """A new ``Discovery`` for kind ``name``; raises ``RuntimeError`` with the reason when the
-    kind is not usable here (e.g. its driver module is missing)."""
+    """A new ``Discovery`` for kind ``name``; raises ``DeviceUnavailableError`` (a
+    ``RuntimeError``) with the reason when the kind is not usable here (e.g. its driver
+    module is missing). Creating one does no I/O: scanning starts with ``discover``."""
     try:
         kind = _KINDS[name]
     except KeyError:
@@ -64,7 +72,7 @@ def create(name: str) -> Discovery:
         return kind.factory()
     except (ImportError, AttributeError) as exc:
         log.warning("device kind %s unavailable: %s", name, exc)
-        raise RuntimeError(f"{kind.label} is not available: {exc}") from exc
+        raise DeviceUnavailableError(f"{kind.label} is not available: {exc}") from exc
 
 
 register("sim", "Simulated sensors (demo)", _simulated)

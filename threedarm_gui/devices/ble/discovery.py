@@ -4,11 +4,16 @@
 services or name match a driver (``DeviceInfo.driver`` says which), strongest signal
 first. ``open(info, sensor)`` returns a ``BleSource``; all sources opened from one
 discovery share its ``SessionClock`` so their samples share one time axis.
+
+When this computer has no usable Bluetooth (no system D-Bus, BlueZ not running, no
+adapter, adapter off) ``discover`` raises ``BleUnavailableError`` with a one-line reason,
+which the app shows before falling back to simulated sensors.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Awaitable, Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +23,53 @@ from threedarm_gui.devices.ble.drivers import DRIVER_NAMES, Driver, make_driver
 from threedarm_gui.devices.ble.link import ClientFactory
 from threedarm_gui.devices.ble.pandlet_profile import ProfileError
 from threedarm_gui.devices.ble.source import BleSource
+from threedarm_gui.devices.registry import DeviceUnavailableError
+
+
+class BleUnavailableError(DeviceUnavailableError):
+    """No usable Bluetooth LE on this computer; the message says why, in one line."""
+
+
+@dataclass(frozen=True, slots=True)
+class Advertisement:
+    """One device seen by a scan: ``address`` (or the OS's identifier), advertised
+    ``name``, ``rssi`` in dBm, advertised service UUIDs."""
+
+    address: str
+    name: str | None
+    rssi: int | None
+    service_uuids: list[str] = field(default_factory=list)
+
+
+#: Scans for ``timeout_s`` seconds and returns what was seen (bleak's scanner, or a fake).
+Scanner = Callable[[float], Awaitable[list[Advertisement]]]
+
+
+def unavailable_reason(exc: BaseException) -> str | None:
+    """A one-line reason when ``exc`` means "no usable Bluetooth here", else None."""
+    dbus_error = str(getattr(exc, "dbus_error", "") or "")
+    if dbus_error.endswith(("ServiceUnknown", "NameHasNoOwner")):
+        return "the Bluetooth service (BlueZ bluetoothd) is not running"
+    if dbus_error.endswith("NotReady"):
+        return "the Bluetooth adapter is switched off"
+    if isinstance(exc, FileNotFoundError | ConnectionRefusedError):
+        return "no system D-Bus to reach the Bluetooth service (BlueZ)"
+    if type(exc).__name__ == "BleakBluetoothNotAvailableError":
+        return str(exc).strip().rstrip(".") or "no Bluetooth adapter"
+    if "adapter" in str(exc).lower() and "no " in str(exc).lower():
+        return str(exc).strip().rstrip(".")
+    return None
+
+
+async def bleak_scanner(timeout_s: float) -> list[Advertisement]:
+    """Scan with bleak (imported here so the rest works without it)."""
+    from bleak import BleakScanner
+
+    found = await BleakScanner.discover(timeout=timeout_s, return_adv=True)
+    return [
+        Advertisement(device.address, adv.local_name or device.name, adv.rssi, adv.service_uuids)
+        for device, adv in found.values()
+    ]
 
 
 def match_driver(
@@ -35,7 +87,8 @@ class BleDiscovery(Discovery):
 
     ``drivers``: which to look for (default all); ``rate_hz``: requested rate where the
     driver can set it; ``profile_path``: a Pandlet profile other than the default;
-    ``client_factory`` and ``source_options`` go to every ``BleSource`` (tests, tuning).
+    ``client_factory`` and ``source_options`` go to every ``BleSource`` (tests, tuning);
+    ``scanner`` replaces bleak's scan (tests).
     """
 
     def __init__(
@@ -46,6 +99,7 @@ class BleDiscovery(Discovery):
         rate_hz: float | None = None,
         profile_path: Path | None = None,
         client_factory: ClientFactory | None = None,
+        scanner: Scanner | None = None,
         **source_options: Any,
     ) -> None:
         self.driver_names = tuple(drivers)
@@ -53,6 +107,7 @@ class BleDiscovery(Discovery):
         self.rate_hz = rate_hz
         self.profile_path = profile_path
         self.client_factory = client_factory
+        self.scanner = scanner or bleak_scanner
         self.source_options = source_options
         self._prototypes: list[Driver] = []
         for name in self.driver_names:
@@ -63,15 +118,18 @@ class BleDiscovery(Discovery):
                     raise  # a broken profile only matters when Pandlets are asked for
 
     async def discover(self, timeout_s: float = 5.0) -> list[DeviceInfo]:
-        from bleak import BleakScanner
-
-        found = await BleakScanner.discover(timeout=timeout_s, return_adv=True)
+        try:
+            found = await self.scanner(timeout_s)
+        except Exception as exc:  # bleak raises OSError, BleakError, BleakDBusError
+            reason = unavailable_reason(exc)
+            if reason is None:
+                raise
+            raise BleUnavailableError(f"Bluetooth is not available: {reason}") from exc
         infos: list[DeviceInfo] = []
-        for device, adv in found.values():
-            name = adv.local_name or device.name
-            driver = match_driver(name, adv.service_uuids, self._prototypes)
+        for adv in found:
+            driver = match_driver(adv.name, adv.service_uuids, self._prototypes)
             if driver is not None:
-                infos.append(DeviceInfo(device.address, name or device.address, driver, adv.rssi))
+                infos.append(DeviceInfo(adv.address, adv.name or adv.address, driver, adv.rssi))
         infos.sort(key=lambda i: -(i.rssi if i.rssi is not None else -999))
         return infos
 
