@@ -260,6 +260,8 @@ def _undetected_swing_message(grid: CommonGrid, sig: MotionSignals, p: PhasePara
             f"no swing found: the swing was too slow to detect (the arm rose {peak:.0f}° but "
             f"turned at most {rate:.0f}°/s): {how}, taking about two to four seconds"
         )
+    if peak < 3.0 and rate < math.degrees(p.gyro_off_rad_s):
+        return f"no swing found (the arm did not move after the still pose): {how}"
     return (
         f"no swing found: the swing was too small to detect (the arm moved at most {peak:.0f}° "
         f"from the still pose, at most {rate:.0f}°/s): {how}, taking about two to four seconds"
