@@ -93,6 +93,8 @@ class MainWindow(QMainWindow):
         self.live.worker.phase_changed.connect(self._on_phase)
         self.live.worker.calibrated.connect(self._on_calibrated)
         self.calibration: Any = None
+        self.calibration_quality: dict[str, Any] | None = None  # the wizard's quality report
+        self._wizard: Any = None
 
         # Replay state
         self.replay: ReplayData | None = None
@@ -218,7 +220,9 @@ class MainWindow(QMainWindow):
             dev_menu, "&Demo: simulated sensors", lambda: self.run_task(self.connect_simulated())
         )
         self._action(dev_menu, "&Disconnect", lambda: self.run_task(self.disconnect_sensors()))
-        self.calibrate_action = self._action(dev_menu, "&Calibrate…", self.open_calibration_wizard)
+        self.calibrate_action = self._action(
+            dev_menu, "&Calibrate…", self.open_calibration_wizard, "Ctrl+K"
+        )
         rec_menu = mb.addMenu("&Record")
         self.record_action = self._action(rec_menu, "&Start/Stop", self.toggle_recording, "Ctrl+R")
         view_menu = mb.addMenu("&View")
@@ -380,6 +384,7 @@ class MainWindow(QMainWindow):
     async def _connect_sources(self, sources: dict[str, Any]) -> None:
         self.close_replay()
         self.calibration = None
+        self.calibration_quality = None
         self.live.set_tracker_factory(self._make_tracker_factory())
         self.statusBar().showMessage("Connecting…")
         await self.live.connect_sources(sources)
@@ -413,45 +418,54 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(msg)
 
     def _on_calibrated(self, calibration: Any) -> None:
+        if calibration is not self.calibration:
+            self.calibration_quality = None  # the tracker's own still-pose calibration
         self.calibration = calibration
 
     def open_calibration_wizard(self) -> None:
-        """Open the calibration wizard (issue 5) for the connected sensors.
+        """Open the calibration wizard (issue 5): sensors, subject, still pose, swing,
+        result; on Accept it calls ``apply_calibration`` and tracking starts."""
+        from threedarm_gui.ui.wizard import CalibrationWizard
 
-        The wizard module, when present, provides ``CalibrationWizard(window)``; it reaches
-        the live samples with ``window.live.add_listener``, the simulated person with
-        ``window.sim_arm.act`` and hands its result to ``apply_calibration``.
-        """
-        try:
-            from threedarm_gui.ui.calibration_wizard import CalibrationWizard
-        except ImportError:
-            QMessageBox.information(
-                self,
-                "Calibrate",
-                "The swing calibration wizard is not part of this version. Aligned calibration "
-                "runs on every connect: stand still with the arm hanging down for 10 s.",
-            )
+        if self._wizard is not None and self._wizard.isVisible():
+            self._wizard.raise_()
+            self._wizard.activateWindow()
             return
+        self.close_replay()
         self._wizard = CalibrationWizard(self)
         self._wizard.show()
 
-    def apply_calibration(self, calibration: Any) -> None:
-        """Track with ``calibration`` (a ``BodyCalibration``) from now on."""
+    def apply_calibration(self, calibration: Any, quality: dict[str, Any] | None = None) -> None:
+        """Track with ``calibration`` (a ``BodyCalibration``) from now on; ``quality`` (the
+        wizard's report) goes into the sidecar next to it."""
         self.calibration = calibration
+        self.calibration_quality = quality
         self.live.set_tracker_factory(self._make_tracker_factory(calibration))
+
+    async def connect_sources(self, sources: dict[str, Any]) -> None:
+        """Connect ready-made sources (sensor → source), e.g. with exchanged labels."""
+        await self._connect_sources(sources)
 
     # -- recording -------------------------------------------------------------------------
     def recording_meta(self) -> RecordingMeta:
-        cal = self.calibration
         return RecordingMeta(
             subject_code=self.subject_edit.text(),
             side=self.side_box.currentText(),
             upper_length_m=self.upper_len.value(),
             lower_length_m=self.lower_len.value(),
             notes=self.notes_edit.text(),
-            calibration=cal.to_json() if cal is not None else None,
+            calibration=self._calibration_json(),
             filter=self.filter_box.currentText(),
         )
+
+    def _calibration_json(self) -> dict[str, Any] | None:
+        cal = self.calibration
+        if cal is None:
+            return None
+        d: dict[str, Any] = cal.to_json()
+        if self.calibration_quality is not None:
+            d["quality"] = self.calibration_quality
+        return d
 
     def toggle_recording(self) -> None:
         rec = self.live.recorder
