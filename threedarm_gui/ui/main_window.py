@@ -338,13 +338,29 @@ class MainWindow(QMainWindow):
             self.live.set_tracker_factory(self._make_tracker_factory(self.calibration))
 
     async def scan(self, kind: str) -> list[DeviceInfo]:
+        """Scan for devices of ``kind`` (on the loop: the UI stays live); when that kind is
+        not usable here (no Bluetooth adapter…) fall back to simulated sensors and say why."""
         self.statusBar().showMessage("Scanning…")
+        self.sensors_panel.show_notice("")
+        remembered: dict[str, str] = {}
+        if kind != "sim":
+            try:
+                discovery = registry.create(kind)
+                found = await discovery.discover(5.0)
+            except registry.DeviceUnavailableError as exc:
+                self.sensors_panel.fall_back_to_simulated(str(exc))
+                self.show_notice(f"{exc}. Showing simulated sensors instead.")
+                kind = "sim"
+            else:
+                self._discovery = discovery
+                if kind == "ble":
+                    from threedarm_gui.devices.ble.pair_store import remembered_pair
+
+                    remembered = {s: d.id for s, d in remembered_pair().items()}
         if kind == "sim":
             self._discovery = SimulatedDiscovery(self._new_sim_arm())
-        else:
-            self._discovery = registry.create(kind)
-        found = await self._discovery.discover(5.0)
-        self.sensors_panel.set_devices(found)
+            found = await self._discovery.discover(5.0)
+        self.sensors_panel.set_devices(found, remembered)
         self.statusBar().showMessage(f"Found {len(found)} device(s).", 5000)
         return found
 
@@ -372,6 +388,10 @@ class MainWindow(QMainWindow):
             "lower": self._discovery.open(lower, "lower"),
         }
         await self._connect_sources(sources)
+        if kind == "ble":  # preselected at the next scan (and used by `threedarm record`)
+            from threedarm_gui.devices.ble.pair_store import remember_pair
+
+            remember_pair({"upper": upper, "lower": lower})
 
     async def connect_simulated(self, movement: str = "free") -> None:
         """One click demo: simulated person (still pose first, then ``movement``)."""

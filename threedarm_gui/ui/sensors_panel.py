@@ -1,7 +1,15 @@
 """The sensors panel: pick a kind of device (from the registry), scan, assign upper/lower,
-connect; a table of each sensor's state, rate, loss, battery and signal."""
+connect; a table of each sensor's state, rate, loss, duplicates, battery and signal.
+
+Bluetooth LE is the default kind; when this computer has no usable Bluetooth the main
+window calls ``fall_back_to_simulated(reason)``, which selects the simulated sensors and
+shows the reason above the device choices. Devices are listed as name, address (or the
+OS's identifier) and signal strength; a remembered pair is preselected.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 from PySide6.QtCore import Signal
 from PySide6.QtWidgets import (
@@ -9,6 +17,7 @@ from PySide6.QtWidgets import (
     QFormLayout,
     QHBoxLayout,
     QHeaderView,
+    QLabel,
     QPushButton,
     QTableWidget,
     QTableWidgetItem,
@@ -20,7 +29,18 @@ from threedarm_gui.devices import registry
 from threedarm_gui.devices.base import DeviceInfo, DeviceStatus
 from threedarm_gui.devices.simulated import MOVEMENTS
 
-COLUMNS = ("Sensor", "Device", "State", "Rate (Hz)", "Received", "Lost", "Battery", "Signal")
+COLUMNS = (
+    "Sensor",
+    "Device",
+    "State",
+    "Rate (Hz)",
+    "Received",
+    "Lost",
+    "Duplicates",
+    "Battery",
+    "Signal",
+)
+DEFAULT_KIND = "ble"  # real sensors first; no Bluetooth here → simulated, with the reason
 
 
 class SensorsPanel(QWidget):
@@ -38,6 +58,10 @@ class SensorsPanel(QWidget):
         self.kind_box = QComboBox()
         for kind in registry.kinds():
             self.kind_box.addItem(kind.label, kind.name)
+        self.select_kind(DEFAULT_KIND)
+        self.notice = QLabel()
+        self.notice.setWordWrap(True)
+        self.notice.setVisible(False)
         self.scan_button = QPushButton("Scan")
         self.upper_box = QComboBox()
         self.lower_box = QComboBox()
@@ -57,6 +81,7 @@ class SensorsPanel(QWidget):
             self.table.setItem(row, 0, QTableWidgetItem(name))
 
         form = QFormLayout()
+        form.addRow(self.notice)
         kind_row = QHBoxLayout()
         kind_row.addWidget(self.kind_box, 1)
         kind_row.addWidget(self.scan_button)
@@ -86,14 +111,44 @@ class SensorsPanel(QWidget):
     def kind(self) -> str:
         return str(self.kind_box.currentData())
 
-    def set_devices(self, devices: list[DeviceInfo]) -> None:
-        """Fill the upper/lower choices; sensors named ``…upper``/``…lower`` are preselected."""
+    def select_kind(self, name: str) -> bool:
+        """Choose the kind of device ``name`` (registry key); False when it is not listed."""
+        idx = self.kind_box.findData(name)
+        if idx >= 0:
+            self.kind_box.setCurrentIndex(idx)
+        return idx >= 0
+
+    def show_notice(self, text: str) -> None:
+        """A lasting line above the choices (e.g. why simulated sensors are shown); "" hides."""
+        self.notice.setText(text)
+        self.notice.setVisible(bool(text))
+
+    def fall_back_to_simulated(self, reason: str) -> None:
+        """No usable real devices: select the simulated sensors and say why."""
+        self.select_kind("sim")
+        self.show_notice(f"{reason}. Showing simulated sensors instead.")
+
+    @staticmethod
+    def device_label(d: DeviceInfo) -> str:
+        """Name, address (or the OS's identifier) and signal strength of a device."""
+        address = "" if d.id == d.name or d.driver == "sim" else f" — {d.id}"
+        rssi = f" ({d.rssi} dBm)" if d.rssi is not None else ""
+        return f"{d.name}{address}{rssi}"
+
+    def set_devices(
+        self, devices: list[DeviceInfo], remembered: Mapping[str, str] | None = None
+    ) -> None:
+        """Fill the upper/lower choices. Preselected: the ``remembered`` pair (sensor →
+        device id) when those devices were found, else sensors named ``…upper``/``…lower``,
+        else the first two."""
+        remembered = remembered or {}
         for box, role, default in ((self.upper_box, "upper", 0), (self.lower_box, "lower", 1)):
             box.clear()
             for d in devices:
-                rssi = f" ({d.rssi} dBm)" if d.rssi is not None else ""
-                box.addItem(f"{d.name}{rssi}", d)
-            idx = next((i for i, d in enumerate(devices) if d.id.endswith(role)), default)
+                box.addItem(self.device_label(d), d)
+            idx = next((i for i, d in enumerate(devices) if d.id == remembered.get(role)), -1)
+            if idx < 0:
+                idx = next((i for i, d in enumerate(devices) if d.id.endswith(role)), default)
             if idx < len(devices):
                 box.setCurrentIndex(idx)
 
@@ -121,6 +176,7 @@ class SensorsPanel(QWidget):
                 f"{st.rate_hz:.1f}",
                 str(st.received),
                 f"{st.lost} ({lost_pct:.1f} %)",
+                str(st.duplicates),
                 "—" if st.battery_pct is None else f"{st.battery_pct} %",
                 "—" if st.rssi is None else f"{st.rssi} dBm",
             )
