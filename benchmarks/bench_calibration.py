@@ -4,11 +4,13 @@ Prints, over random mountings and seeds:
 
 1. Thesis Configuration 1 (both sensors mounted alike, not aligned with the body) and
    Configuration 2 (each mounted its own way), swing plane turned about the vertical by
-   0° or up to ±10°: segment length error (cm), sensor-to-segment rotation error (deg; also
-   after removing the swing plane's turn β, which an inertial swing cannot see), and elbow /
-   wrist mean position error (cm) of the constrained EKF over the free movement after the
-   calibration — with the swing calibration and, as the tracker's own floor, with the true
-   calibration.
+   0° or up to ±10°, free movement (elbow flexion, pronation, shoulder) after the swing:
+   segment length error (cm); sensor-to-segment rotation error (deg) of the swing alone and
+   after the heading refinement from the elbow axis; elbow / wrist mean position error (cm)
+   over the free movement of the library calls `threedarm process --calibration swing`
+   makes (calibrate_swing, then the constrained EKF) as `threedarm evaluate --from` computes
+   it — with the swing-only calibration, the refined one (what the command uses) and, as
+   the tracker's own floor, the true calibration.
 2. Every quality check: its violating execution refused (by that check), across seeds; the
    good execution accepted.
 
@@ -35,9 +37,15 @@ from calib_synth import Synth  # noqa: E402
 from threedarm_gui.core import quaternion as qt  # noqa: E402
 from threedarm_gui.core.body_calibration import BodyCalibration  # noqa: E402
 from threedarm_gui.core.pipeline import TrackerConfig, process_session  # noqa: E402
-from threedarm_gui.core.samples import SensorStream  # noqa: E402
-from threedarm_gui.core.swing_calibration import calibrate_swing  # noqa: E402
+from threedarm_gui.core.position_metrics import evaluate_positions  # noqa: E402
+from threedarm_gui.core.samples import LOWER, UPPER, SensorStream  # noqa: E402
+from threedarm_gui.core.swing_calibration import (  # noqa: E402
+    SwingCalibrationResult,
+    calibrate_swing,
+)
+from threedarm_gui.core.swing_calibration.calibrate import _q_enu_gb  # noqa: E402
 from threedarm_gui.sim import Mounting, MovementSpec, SimConfig, SwingParams, simulate  # noqa: E402
+from threedarm_gui.sim.truth import TruthTrack  # noqa: E402
 
 
 def mounting(config: int, seed: int) -> Mounting:
@@ -61,44 +69,68 @@ def accuracy_row(config: int, seed: int, max_tilt_deg: float) -> dict[str, float
     )
     sim = simulate(cfg)
     assert sim.truth is not None
-    r = calibrate_swing(sim.streams)
+    # What `threedarm process --calibration swing` does (no lengths given: estimated).
+    r = calibrate_swing(sim.streams, side=cfg.side)
     row: dict[str, float] = {"tilt": tilt, "ok": float(r.ok)}
-    if not r.ok or r.calibration is None or r.phases is None:
+    if not r.ok or r.calibration is None or r.phases is None or r.swing_calibration is None:
         return row
-    c = r.calibration
-    turn = qt.from_axis_angle([0.0, 0.0, 1.0], np.radians(tilt))
+    c, c_swing = r.calibration, r.swing_calibration
+    row["refined"] = float(r.elbow_axis is not None and r.elbow_axis.ok)
+    if r.elbow_axis is not None and r.elbow_axis.ok:
+        row["heading_fix_err"] = abs(r.elbow_axis.heading_correction_deg - tilt)
     for name, q_true in (("upper", cfg.mounting.upper), ("lower", cfg.mounting.lower)):
-        est = getattr(c, f"{name}_sensor_to_segment")
-        row[f"rot_{name}"] = float(np.degrees(qt.angle_between(est, q_true)))
-        # GB seen by the swing is GB turned by β about z: s2s = Rz(β)* ⊗ q_true.
-        seen = qt.multiply(qt.conjugate(turn), q_true)
-        row[f"rot_{name}_noturn"] = float(np.degrees(qt.angle_between(est, seen)))
+        for tag, cal in (("swing", c_swing), ("refined", c)):
+            est = getattr(cal, f"{name}_sensor_to_segment")
+            row[f"rot_{name}_{tag}"] = float(np.degrees(qt.angle_between(est, q_true)))
     row["len_upper"] = 100 * abs(c.upper_length_m - cfg.upper_length_m)
     row["len_lower"] = 100 * abs(c.lower_length_m - cfg.lower_length_m)
-    true_cal = dataclasses.replace(
-        c,
-        upper_sensor_to_segment=np.array(cfg.mounting.upper),
-        lower_sensor_to_segment=np.array(cfg.mounting.lower),
-        q_enu_gb=np.array(cfg.q_enu_gb),
-        upper_length_m=cfg.upper_length_m,
-        lower_length_m=cfg.lower_length_m,
-    )
     after = r.phases.t_rest_end
-    for tag, cal in (("swing", c), ("true", true_cal)):
+    for tag, cal in (("swing", c_swing), ("refined", c), ("true", true_calibration(r, cfg))):
         e, w = position_errors(sim.streams, sim.truth, cal, after)
         row[f"elbow_{tag}"], row[f"wrist_{tag}"] = e, w
     return row
 
 
+def true_calibration(r: SwingCalibrationResult, cfg: SimConfig) -> BodyCalibration:
+    """The tracker's floor: true mountings and lengths, GB from each sensor's still-pose
+    TRIAD with the true mounting (the magnetometers' own norths, as a calibration sees them)."""
+    assert r.calibration is not None
+    true = {UPPER: np.array(cfg.mounting.upper), LOWER: np.array(cfg.mounting.lower)}
+    est = {k: dataclasses.replace(e, sensor_to_segment=true[k]) for k, e in r.sensors.items()}
+    q_enu_gb, offset = _q_enu_gb(est)
+    return dataclasses.replace(
+        r.calibration,
+        upper_sensor_to_segment=true[UPPER],
+        lower_sensor_to_segment=true[LOWER],
+        q_enu_gb=q_enu_gb,
+        lower_heading_offset_rad=offset,
+        upper_length_m=cfg.upper_length_m,
+        lower_length_m=cfg.lower_length_m,
+    )
+
+
 def position_errors(
-    streams: dict[str, SensorStream], truth: object, cal: BodyCalibration, after_s: float
+    streams: dict[str, SensorStream], truth: TruthTrack, cal: BodyCalibration, after_s: float
 ) -> tuple[float, float]:
-    out = process_session(streams, TrackerConfig(calibration=cal))
-    tr = truth.at(out.t)  # type: ignore[attr-defined]
-    sel = out.t > after_s
-    e = np.linalg.norm(out.elbow[sel] - tr.elbow[sel], axis=1).mean()
-    w = np.linalg.norm(out.wrist[sel] - tr.wrist[sel], axis=1).mean()
-    return 100 * float(e), 100 * float(w)
+    """Mean elbow / wrist error (cm) after ``after_s`` as `threedarm process` (EKF, the
+    calibration's lengths) then `threedarm evaluate --from after_s` compute them."""
+    tc = TrackerConfig(
+        upper_length_m=cal.upper_length_m,
+        lower_length_m=cal.lower_length_m,
+        side=cal.side,
+        filter="ekf",
+        calibration=cal,
+    )
+    out = process_session(streams, tc)
+    errs, _ = evaluate_positions(
+        out.t,
+        {"elbow": out.elbow, "wrist": out.wrist},
+        truth.t,
+        {"elbow": truth.elbow, "wrist": truth.wrist},
+        t_from=after_s,
+    )
+    by = {e.joint: e for e in errs}
+    return float(by["elbow"].mean_cm), float(by["wrist"].mean_cm)
 
 
 def sim_streams(seed: int, **swing: float) -> dict[str, SensorStream]:
@@ -117,6 +149,11 @@ def swapped(s: dict[str, SensorStream]) -> dict[str, SensorStream]:
 CHECK_CASES: list[tuple[str, tuple[str, ...], Callable[[int], dict[str, SensorStream]]]] = [
     ("good execution (sim)", (), lambda k: sim_streams(k)),
     ("good execution (analytic)", (), lambda k: Synth(seed=k).streams()),
+    (
+        "too slow to detect (sim, 40° in 10 s)",
+        ("phases",),
+        lambda k: sim_streams(k, amplitude_deg=40, duration_s=10),
+    ),
     (
         "moved during still pose (sim, sway 2° rms)",
         ("still_pose_duration", "still_pose_steady"),
@@ -174,16 +211,20 @@ def main() -> int:
     t0 = time.time()
     print("## Swing calibration accuracy (mean / max over seeds)\n")
     keys = [
+        ("refined", "heading refined from the elbow axis (share)"),
+        ("heading_fix_err", "heading correction − true plane turn, deg"),
         ("len_upper", "upper length err cm"),
         ("len_lower", "lower length err cm"),
-        ("rot_upper", "upper rot err deg"),
-        ("rot_lower", "lower rot err deg"),
-        ("rot_upper_noturn", "upper rot err deg, plane turn removed"),
-        ("rot_lower_noturn", "lower rot err deg, plane turn removed"),
-        ("elbow_swing", "elbow err cm (swing calib.)"),
-        ("wrist_swing", "wrist err cm (swing calib.)"),
-        ("elbow_true", "elbow err cm (true calib.)"),
-        ("wrist_true", "wrist err cm (true calib.)"),
+        ("rot_upper_swing", "upper rot err deg, swing only"),
+        ("rot_lower_swing", "lower rot err deg, swing only"),
+        ("rot_upper_refined", "upper rot err deg, refined"),
+        ("rot_lower_refined", "lower rot err deg, refined"),
+        ("elbow_swing", "elbow err cm, swing only"),
+        ("wrist_swing", "wrist err cm, swing only"),
+        ("elbow_refined", "elbow err cm, refined (= threedarm process)"),
+        ("wrist_refined", "wrist err cm, refined (= threedarm process)"),
+        ("elbow_true", "elbow err cm, true calibration"),
+        ("wrist_true", "wrist err cm, true calibration"),
     ]
     groups = [(1, 0.0), (2, 0.0), (1, 10.0), (2, 10.0)]
     header = "| metric | " + " | ".join(f"Config {c}, plane ±{t:.0f}°" for c, t in groups) + " |"
