@@ -44,7 +44,9 @@ def test_swing_calibration_from_the_command_line_meets_the_targets(
 ) -> None:
     x = _simulate(tmp_path, "--free-after", "--duration", "40", "--swing-tilt", tilt, seed=seed)
     out = tmp_path / "out.csv"
+    capsys.readouterr()
     assert main(["process", str(x), "-o", str(out), "--calibration", "swing"]) == 0
+    assert "heading not refined" not in capsys.readouterr().out  # the elbow axis was used
     cal = json.loads(out.with_suffix(".json").read_text())
     sim = _sim_config(x)
     assert abs(cal["upper_length_m"] - sim["upper_length_m"]) < 0.005

@@ -89,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(res.reason or "the swing calibration failed; record it again")
         calib = res.calibration
         lu, ll = calib.upper_length_m, calib.lower_length_m
+        if res.elbow_axis is not None and not res.elbow_axis.ok:
+            print(f"threedarm process: warning: heading not refined: {res.elbow_axis.reason}")
     assert lu is not None and ll is not None
     try:
         cfg = TrackerConfig(
