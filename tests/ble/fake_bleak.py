@@ -56,6 +56,8 @@ class FakeDevice:
     writes: list[tuple[str, bytes]] = field(default_factory=list)
     start_notify_calls: int = 0
     client: FakeBleakClient | None = None
+    name: str = ""
+    rssi: int = -60
 
 
 class FakeAdapter:
@@ -64,7 +66,19 @@ class FakeAdapter:
         self.connecting = 0
         self.max_concurrent = 0
         self.in_progress_errors = 0
+        self.scans = 0
         self._tasks: list[asyncio.Task[None]] = []
+
+    async def scan(self, timeout_s: float) -> list[Any]:
+        from threedarm_gui.devices.ble.discovery import Advertisement
+
+        self.scans += 1
+        await asyncio.sleep(min(timeout_s, 0.05))
+        return [
+            Advertisement(d.address, d.name or None, d.rssi, list(d.services))
+            for d in self.devices.values()
+            if not d.connected
+        ]
 
     def add(self, dev: FakeDevice) -> FakeDevice:
         self.devices[dev.address] = dev

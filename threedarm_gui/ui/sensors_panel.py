@@ -172,7 +172,8 @@ class SensorsPanel(QWidget):
             lost_pct = 100.0 * st.lost / max(st.received + st.lost, 1)
             cells = (
                 name,
-                st.state.value + (f": {st.message}" if st.message else ""),
+                st.state.value
+                + (f": {st.message}" if st.message and st.message != st.state.value else ""),
                 f"{st.rate_hz:.1f}",
                 str(st.received),
                 f"{st.lost} ({lost_pct:.1f} %)",
