@@ -267,3 +267,18 @@ def test_undetectable_swing_says_too_slow_or_too_small(
     assert not r.ok and r.report.first_failure() is not None
     assert r.report.first_failure().name == "phases"  # type: ignore[union-attr]
     assert "no swing found" in r.reason and words in r.reason
+
+
+def test_left_arm_heading_is_refined_too() -> None:
+    cfg = SimConfig(
+        movement=MovementSpec(kind="swing", swing=SwingParams(plane_tilt_deg=8.0), free_after=True),
+        side="left",
+        seed=0,
+        mounting=Mounting.random(0),
+        duration_s=40.0,
+    )
+    r = calibrate_swing(simulate(cfg).streams, side="left")
+    assert r.ok and r.elbow_axis is not None and r.elbow_axis.ok, str(r.report)
+    assert r.swing_calibration is not None and r.calibration is not None
+    assert _rot_err(r.swing_calibration, cfg) > 6.0
+    assert _rot_err(r.calibration, cfg) < 1.5
