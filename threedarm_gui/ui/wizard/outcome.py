@@ -148,11 +148,15 @@ def calibration_score(report: QualityReport) -> int:
     return round(max(0.0, min(100.0, score)))
 
 
+#: Checks whose measured number means nothing to a user (shown without it).
+_NO_VALUE = frozenset({"sensors_order"})
+
+
 def check_line(c: QualityCheck) -> str:
     """One line in plain words: title, what was measured, and for a failure what to do."""
     title = CHECK_TITLES.get(c.name, c.name.replace("_", " ").capitalize())
     value = ""
-    if math.isfinite(c.measured) and c.unit:
+    if math.isfinite(c.measured) and c.unit and c.name not in _NO_VALUE:
         shown, unit = c.measured, c.unit
         if unit == "m":
             shown, unit = 100.0 * shown, "cm"

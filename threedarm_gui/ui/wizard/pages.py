@@ -228,6 +228,8 @@ class SensorsPage(_Page):
         if sources:
             names = ", ".join(f"{k}: {s.info.name}" for k, s in sources.items())
             self.connection_label.setText(f"Connected ({names}).")
+            if "upper" in sources and "lower" in sources and self.upper_box.count() == 0:
+                self.set_devices([sources["upper"].info, sources["lower"].info])
         self.dev_box.setVisible(w.simulated)
         ident = w.identification_text
         if ident:
@@ -467,10 +469,14 @@ class StillPosePage(_Page):
         if outcome is not None:
             self.done = True
             self.ring.set_progress(w.still_s, "done" if outcome == "done" else "moved")
+            self.completeChanged.emit()
             w.next()
 
     def nextId(self) -> int:
         return self.wiz().next_after_still()
+
+    def isComplete(self) -> bool:
+        return self.done
 
 
 # ----------------------------------------------------------------------------------- swing
@@ -504,12 +510,16 @@ class SwingPage(_Page):
         self.done = False
         self.figure.set_side(w.side)
         self.figure.animate_swing(True)
+        self.gauge.side = w.side
         self.gauge.set_values(0.0, 0.0, 0.0)
         w.start_swing()
         self.tick()
 
     def cleanupPage(self) -> None:
         self.figure.animate_swing(False)
+
+    def isComplete(self) -> bool:
+        return self.done
 
     def tick(self) -> None:
         w = self.wiz()
@@ -536,6 +546,7 @@ class SwingPage(_Page):
         if w.swing_tick():
             self.done = True
             self.figure.animate_swing(False)
+            self.completeChanged.emit()
             w.next()
 
 
@@ -581,7 +592,7 @@ class ResultPage(_Page):
         colour = "#28a046" if out.ok else "#d23228"
         self.score_bar.setValue(score)
         self.score_bar.setStyleSheet(f"QProgressBar::chunk {{ background: {colour}; }}")
-        self.score_label.setText(f"{score}")
+        self.score_label.setText("Score")
         if out.ok:
             self.headline.setText(
                 f"<span style='color:{colour}'>✔ Calibrated.</span> Press “Accept and start "

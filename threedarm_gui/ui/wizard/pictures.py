@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
+from PySide6.QtCore import QPointF, QRectF, QSizeF, Qt, QTimer
 from PySide6.QtGui import QColor, QFont, QPainter, QPainterPath, QPaintEvent, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
@@ -118,10 +118,10 @@ class PersonFigure(QWidget):
         p.drawLine(QPointF(cx - 0.1 * unit, hip_y), QPointF(cx - 0.13 * unit, foot_y))
         p.drawLine(QPointF(cx + 0.1 * unit, hip_y), QPointF(cx + 0.13 * unit, foot_y))
         # The other arm hangs relaxed.
-        other = QPointF(cx - out * sh_half, sh_y)
-        p.drawLine(other, QPointF(other.x() - out * 0.05 * unit, sh_y + 0.62 * unit))
+        other = QPointF(cx - out * (sh_half + 0.05 * unit), sh_y + 0.02 * unit)
+        p.drawLine(other, QPointF(other.x() - out * 0.04 * unit, sh_y + 0.68 * unit))
 
-        shoulder = QPointF(cx + out * sh_half, sh_y)
+        shoulder = QPointF(cx + out * (sh_half + 0.05 * unit), sh_y + 0.02 * unit)
         upper_len, lower_len = 0.33 * unit, 0.36 * unit
         if self.live_angle_deg is not None:
             self._draw_arm(p, shoulder, out, self.live_angle_deg, 0.0, upper_len, lower_len,
@@ -133,11 +133,34 @@ class PersonFigure(QWidget):
             r = upper_len + lower_len
             rect = QRectF(shoulder.x() - r, shoulder.y() - r, 2 * r, 2 * r)
             start = -90 * 16
-            span = int(-out * 90 * 16)
+            span = int(out * 90 * 16)  # from hanging down towards the outside
             p.drawArc(rect, start, span)
         self._draw_arm(p, shoulder, out, self.arm_angle_deg, self.elbow_bend_deg, upper_len,
                        lower_len, ARM_COLOUR, unit, sensors=self.show_sensors)  # fmt: skip
+        self._draw_legend(p, out, shoulder, unit)
         p.end()
+
+    def _draw_legend(self, p: QPainter, out: float, shoulder: QPointF, unit: float) -> None:
+        font = QFont(self.font())
+        font.setPointSizeF(9.0)
+        p.setFont(font)
+        p.setPen(BODY_COLOUR)
+        label = f"{self.side} arm"
+        x = shoulder.x() + out * 0.25 * unit - (60 if out < 0 else 0)
+        p.drawText(QRectF(x, shoulder.y() - 0.32 * unit, 60, 18), Qt.AlignmentFlag.AlignCenter,
+                   label)  # fmt: skip
+        if not self.show_sensors:
+            return
+        y = self.height() - 22.0
+        for i, (colour, text) in enumerate(
+            ((UPPER_COLOUR, "upper-arm sensor"), (LOWER_COLOUR, "forearm sensor"))
+        ):
+            x0 = 8.0 + i * 130.0
+            p.setBrush(colour)
+            p.setPen(_pen(QColor(20, 20, 30), 1.0))
+            p.drawRoundedRect(QRectF(x0, y + 3, 10, 14), 2, 2)
+            p.setPen(BODY_COLOUR)
+            p.drawText(QRectF(x0 + 15, y, 115, 20), Qt.AlignmentFlag.AlignVCenter, text)
 
     def _draw_arm(
         self,
@@ -200,9 +223,10 @@ class CountdownRing(QWidget):
     def paintEvent(self, event: QPaintEvent) -> None:
         p = QPainter(self)
         p.setRenderHint(QPainter.RenderHint.Antialiasing)
-        side = min(self.width(), self.height()) - 12
+        full = min(self.width(), self.height()) - 4
+        width = max(6.0, full / 11)
+        side = full - width  # the pen straddles the ring: keep all of it inside
         rect = QRectF((self.width() - side) / 2, (self.height() - side) / 2, side, side)
-        width = max(6.0, side / 10)
         p.setPen(_pen(FAINT, width))
         p.drawEllipse(rect)
         colour = {"still": GOOD, "done": GOOD, "moved": WARN}.get(self.state, FAINT)
@@ -224,9 +248,10 @@ class CountdownRing(QWidget):
 
 
 class AngleGauge(QWidget):
-    """A quarter dial of the arm's angle from hanging: needle now, a mark at the highest
-    angle reached, the target band (60–90°) and the minimum (30°); below it the swing
-    plane's deviation against its limit."""
+    """A quarter dial of the arm's angle from hanging, drawn as seen from the front (the
+    right arm rises to the viewer's left): needle now, a mark at the highest angle reached,
+    the target band (60–90°) and the minimum (30°); below it the swing plane's deviation
+    against its limit."""
 
     def __init__(
         self, min_deg: float = 30.0, plane_limit_deg: float = 15.0, parent: QWidget | None = None
@@ -234,10 +259,11 @@ class AngleGauge(QWidget):
         super().__init__(parent)
         self.min_deg = min_deg
         self.plane_limit_deg = plane_limit_deg
+        self.side = "right"
         self.angle_deg = 0.0
         self.peak_deg = 0.0
         self.plane_deg = 0.0
-        self.setMinimumSize(220, 200)
+        self.setMinimumSize(220, 240)
 
     def set_values(self, angle_deg: float, peak_deg: float, plane_deg: float) -> None:
         self.angle_deg, self.peak_deg, self.plane_deg = angle_deg, peak_deg, plane_deg
@@ -247,59 +273,69 @@ class AngleGauge(QWidget):
         p = QPainter(self)
         p.setRenderHint(QPainter.RenderHint.Antialiasing)
         w, h = self.width(), self.height()
-        bar_h = 46.0
-        r = min(w - 30.0, h - bar_h - 30.0)
-        centre = QPointF(15.0, 12.0)  # the shoulder; the dial opens down and to the right
+        bar_h, text_h = 50.0, 34.0
+        r = max(40.0, min(w - 40.0, h - bar_h - text_h - 20.0))
+        out = -1.0 if self.side == "right" else 1.0
+        # The shoulder sits in the top corner on the arm's side; the dial opens outwards.
+        cx = (w + r) / 2.0 if out < 0 else (w - r) / 2.0
+        centre = QPointF(cx, 10.0)
         rect = QRectF(centre.x() - r, centre.y() - r, 2 * r, 2 * r)
 
         def point(deg: float, radius: float) -> QPointF:
             a = math.radians(min(max(deg, 0.0), 120.0))
-            return centre + QPointF(math.sin(a), math.cos(a)) * radius
+            return centre + QPointF(out * math.sin(a), math.cos(a)) * radius
 
         p.setPen(Qt.PenStyle.NoPen)
         for lo, hi, colour in ((0.0, self.min_deg, QColor(250, 225, 220)),
                                (self.min_deg, 60.0, QColor(250, 240, 205)),
                                (60.0, 90.0, QColor(215, 240, 215))):  # fmt: skip
             p.setBrush(colour)
-            p.drawPie(rect, int((-90 + lo) * 16), int((hi - lo) * 16))
+            # Qt angles run counter-clockwise from 3 o'clock; hanging down is −90°.
+            start = -90.0 - lo if out < 0 else -90.0 + lo
+            p.drawPie(rect, int(start * 16), int(out * (hi - lo) * 16))
         p.setPen(_pen(BODY_COLOUR, 1.0))
         font = QFont(self.font())
         font.setPointSizeF(8.5)
         p.setFont(font)
         for deg in (0, 30, 60, 90):
             p.drawLine(point(deg, r * 0.92), point(deg, r))
-            p.drawText(point(deg, r * 0.8) - QPointF(8, -4), f"{deg}°")
+            p.drawText(QRectF(point(deg, r * 0.8) - QPointF(15, 8), QSizeF(30, 16)),
+                       Qt.AlignmentFlag.AlignCenter, f"{deg}°")  # fmt: skip
         if self.peak_deg > 0:
             p.setPen(_pen(BAD if self.peak_deg < self.min_deg else GOOD, 3.0))
             p.drawLine(point(self.peak_deg, r * 0.6), point(self.peak_deg, r))
         p.setPen(_pen(ARM_COLOUR, 6.0))
         p.drawLine(centre, point(self.angle_deg, r * 0.95))
+        p.setBrush(ARM_COLOUR)
+        p.drawEllipse(centre, 5.0, 5.0)
         font.setPointSizeF(11.0)
         font.setBold(True)
         p.setFont(font)
         p.setPen(ARM_COLOUR)
+        top = centre.y() + r + 8
         p.drawText(
-            QRectF(0, 0, w - 6, 40),
-            Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignTop,
-            f"arm {self.angle_deg:.0f}°\nhighest {self.peak_deg:.0f}°",
+            QRectF(10, top, w - 20, text_h),
+            Qt.AlignmentFlag.AlignCenter,
+            f"Arm at {self.angle_deg:.0f}° · highest {self.peak_deg:.0f}° (aim for 60–90°)",
         )
-        # Plane deviation bar.
-        top = h - bar_h + 8
+        # Plane deviation bar: the limit is the mark in the middle.
+        top += text_h
         frac = min(1.0, self.plane_deg / (2 * self.plane_limit_deg))
         colour = GOOD if self.plane_deg <= self.plane_limit_deg else BAD
         p.setPen(Qt.PenStyle.NoPen)
         p.setBrush(FAINT)
-        p.drawRoundedRect(QRectF(10, top + 18, w - 20, 12), 5, 5)
-        p.setBrush(colour)
-        p.drawRoundedRect(QRectF(10, top + 18, (w - 20) * frac, 12), 5, 5)
+        p.drawRoundedRect(QRectF(10, top + 20, w - 20, 12), 5, 5)
+        if frac > 0:
+            p.setBrush(colour)
+            p.drawRoundedRect(QRectF(10, top + 20, max(10.0, (w - 20) * frac), 12), 5, 5)
         p.setPen(_pen(ARM_COLOUR, 2.0))
         x_lim = 10 + (w - 20) * 0.5
-        p.drawLine(QPointF(x_lim, top + 14), QPointF(x_lim, top + 34))
+        p.drawLine(QPointF(x_lim, top + 16), QPointF(x_lim, top + 36))
         font.setBold(False)
         font.setPointSizeF(9.0)
         p.setFont(font)
         p.drawText(
-            QRectF(10, top - 4, w - 20, 20),
+            QRectF(10, top, w - 20, 18),
             Qt.AlignmentFlag.AlignLeft,
             f"Out of the side plane: {self.plane_deg:.0f}° (limit {self.plane_limit_deg:.0f}°)",
         )

@@ -1,0 +1,93 @@
+"""Wizard test fixtures: settings and standard paths kept off the user's, a qasync loop, a
+main window on simulated sensors running faster than real time, and a screenshots folder."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import qasync
+from PySide6.QtCore import QCoreApplication, QSettings, QStandardPaths, Qt
+
+QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
+QCoreApplication.setOrganizationName("3DArm-tests")
+QCoreApplication.setApplicationName("threedarm-gui-wizard-tests")
+
+TIME_SCALE = 4.0  # session seconds per wall second
+STILL_S = 3.0  # a shorter still pose keeps the tests quick
+SIM_UPPER_M = 0.28  # the simulated person's lengths (not the app's defaults)
+SIM_LOWER_M = 0.33
+
+
+@pytest.fixture(autouse=True)
+def temp_settings(tmp_path: Path) -> Iterator[Path]:
+    folder = tmp_path / "settings"
+    folder.mkdir()
+    QStandardPaths.setTestModeEnabled(True)
+    QSettings.setDefaultFormat(QSettings.Format.IniFormat)
+    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(folder))
+    QSettings().clear()
+    yield folder
+    QSettings().clear()
+
+
+@pytest.fixture
+def loop(qapp: Any) -> Iterator[qasync.QEventLoop]:
+    lp = qasync.QEventLoop(qapp)
+    asyncio.set_event_loop(lp)
+    yield lp
+    lp.close()
+    asyncio.set_event_loop(None)
+
+
+@pytest.fixture
+def window(qtbot: Any, loop: qasync.QEventLoop, tmp_path: Path) -> Iterator[Any]:
+    from threedarm_gui.ui.main_window import MainWindow
+
+    s = QSettings()
+    s.setValue("upper_length_m", SIM_UPPER_M)  # the simulated person is built from these
+    s.setValue("lower_length_m", SIM_LOWER_M)
+    w = MainWindow(sim_time_scale=TIME_SCALE, still_s=STILL_S)
+    qtbot.addWidget(w)
+    w.set_sessions_folder(tmp_path / "sessions")
+    yield w
+    loop.run_until_complete(w.shutdown())
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Any:
+    from threedarm_gui.ui.wizard.store import CalibrationStore
+
+    return CalibrationStore(tmp_path / "appdata")
+
+
+@pytest.fixture
+def screens() -> Callable[[Any, str], Path]:
+    """``screens(widget, name)`` saves ``widget.grab()`` as ``name.png`` in
+    ``$THREEDARM_SCREENS/wizard`` (or a temporary folder) and returns the path."""
+    import tempfile
+
+    base = os.environ.get("THREEDARM_SCREENS")
+    folder = Path(base) / "wizard" if base else Path(tempfile.mkdtemp(prefix="wizard-screens-"))
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def save(widget: Any, name: str) -> Path:
+        path = folder / f"{name}.png"
+        img = widget.grab()
+        assert img.save(str(path)), path
+        return path
+
+    return save
+
+
+async def wait_for(cond: Callable[[], Any], timeout_s: float, what: str) -> None:
+    t_end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > t_end:
+            raise AssertionError(f"timed out waiting for {what}")
+        await asyncio.sleep(0.02)

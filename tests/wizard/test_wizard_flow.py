@@ -1,0 +1,348 @@
+"""The calibration wizard walked end to end with real widgets and a simulated subject.
+
+A good execution ends in tracking with the swing's lengths within 0.5 cm of the simulated
+person's; each bad execution ends on the result page with the right advice, and Redo (with
+the person now doing it well) ends in tracking. Screenshots of every page are saved (see
+``conftest.screens``) to be looked at.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.wizard.conftest import SIM_LOWER_M, SIM_UPPER_M, STILL_S, wait_for
+from threedarm_gui.core import quaternion as qt
+from threedarm_gui.ui.wizard import CalibrationWizard
+from threedarm_gui.ui.wizard.wizard import (
+    RESULT_PAGE,
+    SENSORS_PAGE,
+    STILL_PAGE,
+    SUBJECT_PAGE,
+    SWING_PAGE,
+)
+
+Shot = Callable[[Any, str], Path]
+
+
+async def to_subject_page(wiz: CalibrationWizard, execution: str, shot: Shot | None = None) -> None:
+    wiz.show()
+    page = wiz.sensors_page
+    assert wiz.currentId() == SENSORS_PAGE
+    page.demo_button.click()
+    await wait_for(page.isComplete, 20, "simulated sensors streaming")
+    page.execution_box.setCurrentIndex(page.execution_box.findData(execution))
+    assert wiz.execution == execution
+    if shot is not None:
+        await asyncio.sleep(0.3)
+        page.tick()
+        shot(wiz, "1_sensors")
+    wiz.next()
+    assert wiz.currentId() == SUBJECT_PAGE
+
+
+def fill_subject(
+    wiz: CalibrationWizard, mounting: str = "any", lengths: tuple[float, float] | None = None
+) -> None:
+    p = wiz.subject_page
+    p.code_edit.setText("S01")
+    (p.any_button if mounting == "any" else p.aligned_button).setChecked(True)
+    if lengths is not None:
+        p.upper_check.setChecked(True)
+        p.lower_check.setChecked(True)
+        p.upper_spin.setValue(100 * lengths[0])
+        p.lower_spin.setValue(100 * lengths[1])
+    else:
+        p.upper_check.setChecked(False)
+        p.lower_check.setChecked(False)
+    assert p.isComplete()
+
+
+async def through_still_and_swing(wiz: CalibrationWizard, shot: Shot | None, tag: str) -> None:
+    """From the still pose to the result page (with mid-way screenshots)."""
+    assert wiz.currentId() == STILL_PAGE
+    if shot is not None:
+        await wait_for(
+            lambda: wiz.phase_tracker is not None and wiz.phase_tracker.status.still_elapsed_s > 1,
+            20,
+            "the countdown running",
+        )
+        wiz.still_page.tick()
+        shot(wiz, f"3_still_pose{tag}")
+    await wait_for(lambda: wiz.currentId() != STILL_PAGE, 40, "the end of the still pose")
+    if wiz.currentId() == SWING_PAGE:
+        if shot is not None:
+            await wait_for(
+                lambda: (
+                    wiz.phase_tracker is not None and wiz.phase_tracker.status.arm_angle_deg > 45
+                ),
+                20,
+                "the arm swinging",
+            )
+            wiz.swing_page.tick()
+            shot(wiz, f"4_swing{tag}")
+        await wait_for(lambda: wiz.currentId() == RESULT_PAGE, 40, "the end of the swing")
+    assert wiz.currentId() == RESULT_PAGE
+
+
+async def accept_and_track(window: Any, wiz: CalibrationWizard) -> None:
+    finish = wiz.button(wiz.WizardButton.FinishButton)
+    assert finish.isEnabled()
+    finish.click()
+    assert not wiz.isVisible()
+    await wait_for(
+        lambda: window.live.worker.phase == "tracking" and window.calibration is wiz_cal(wiz),
+        20,
+        "tracking with the wizard's calibration",
+    )
+    n = window.live.worker.poses.total
+    await wait_for(lambda: window.live.worker.poses.total > n + 100, 20, "new poses")
+
+
+def wiz_cal(wiz: CalibrationWizard) -> Any:
+    assert wiz.outcome is not None
+    return wiz.outcome.calibration
+
+
+def run(loop: Any, coro: Any, timeout_s: float = 120) -> None:
+    loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
+
+
+def test_good_swing_execution_ends_in_tracking_with_estimated_lengths(
+    window: Any, loop: Any, store: Any, screens: Shot
+) -> None:
+    window.show()
+    wiz = CalibrationWizard(window, store=store, seed=3)
+
+    async def go() -> None:
+        await to_subject_page(wiz, "good", screens)
+        fill_subject(wiz, "any", None)
+        screens(wiz, "2_subject")
+        wiz.next()
+        await through_still_and_swing(wiz, screens, "")
+        screens(wiz, "5_result_good")
+        out = wiz.outcome
+        assert out is not None and out.ok, str(out and out.report)
+        assert out.method == "swing" and out.mounting == "any"
+        cal = out.calibration
+        assert cal is not None and cal.method == "swing"
+        assert abs(cal.upper_length_m - SIM_UPPER_M) < 0.005
+        assert abs(cal.lower_length_m - SIM_LOWER_M) < 0.005
+        # The simulated person wore the sensors in a random orientation: the swing found it.
+        from threedarm_gui.sim import Mounting
+
+        true = Mounting.random(3)
+        assert np.degrees(qt.angle_between(cal.upper_sensor_to_segment, true.upper)) < 3.0
+        assert np.degrees(qt.angle_between(cal.lower_sensor_to_segment, true.lower)) < 3.0
+        assert out.score >= 60
+        assert "✔" in wiz.result_page.headline.text()
+        await accept_and_track(window, wiz)
+        assert window.subject_edit.text() == "S01"
+        assert abs(window.upper_len.value() - cal.upper_length_m) < 1e-3
+
+        # Recorded sessions keep the calibration and its quality report in the sidecar.
+        window.toggle_recording()
+        await asyncio.sleep(0.5)
+        window.toggle_recording()
+        sidecars = list((window.sessions_folder).glob("*.json"))
+        assert len(sidecars) == 1
+        meta = json.loads(sidecars[0].read_text())
+        assert meta["calibration"]["method"] == "swing"
+        assert meta["calibration"]["upper_length_m"] == pytest.approx(cal.upper_length_m)
+        assert meta["calibration"]["quality"]["ok"] is True
+        assert {c["name"] for c in meta["calibration"]["quality"]["checks"]} >= {
+            "swing_plane",
+            "sensors_order",
+        }
+        # …and in the saved calibrations, for reuse.
+        saved = store.for_subject("S01")
+        assert len(saved) == 1 and saved[0].mounting == "any"
+
+    run(loop, go())
+
+
+BAD = {
+    # execution: (first failed check, words the advice must contain)
+    "moved": ("still_pose_steady", "moved during the still pose"),
+    "small": ("swing_amplitude", "too small"),
+    "out_of_plane": ("swing_plane", "coronal plane"),
+    "swapped": ("sensors_order", "swapped"),
+    "elbow_bent": ("elbow_straight", "elbow was bent"),
+}
+
+
+@pytest.mark.parametrize("execution", list(BAD))
+def test_bad_execution_is_refused_with_advice_and_redo_works(
+    execution: str, window: Any, loop: Any, store: Any, screens: Shot
+) -> None:
+    window.show()
+    wiz = CalibrationWizard(window, store=store, seed=1)
+    name, words = BAD[execution]
+
+    async def go() -> None:
+        await to_subject_page(wiz, execution)
+        fill_subject(wiz, "any", None)
+        wiz.next()
+        await through_still_and_swing(wiz, None, "")
+        out = wiz.outcome
+        assert out is not None and not out.ok
+        first = out.first_failure
+        assert first is not None and first.name == name, str(out.report)
+        assert words in out.advice
+        assert words in wiz.result_page.advice.text()
+        assert out.score < 50
+        assert not wiz.button(wiz.WizardButton.FinishButton).isEnabled()
+        redo = wiz.button(wiz.WizardButton.CustomButton1)
+        assert redo.isVisible()
+        screens(wiz, f"5_result_{execution}")
+        # Redo, this time done well: back to the still pose, then tracking.
+        wiz.sensors_page.execution_box.setCurrentIndex(
+            wiz.sensors_page.execution_box.findData("good")
+        )
+        redo.click()
+        assert wiz.currentId() == STILL_PAGE
+        await through_still_and_swing(wiz, None, "")
+        assert wiz.outcome is not None and wiz.outcome.ok, str(wiz.outcome.report)
+        await accept_and_track(window, wiz)
+
+    run(loop, go())
+
+
+def test_identification_finds_swapped_sensors_and_exchanges_them(
+    window: Any, loop: Any, store: Any, screens: Shot
+) -> None:
+    window.show()
+    wiz = CalibrationWizard(window, store=store, seed=2)
+
+    async def go() -> None:
+        await to_subject_page(wiz, "swapped")
+        wiz.back()
+        page = wiz.sensors_page
+        page.identify_button.click()
+        assert wiz.identifier is not None
+        await wait_for(lambda: wiz.identifier is None, 30, "the identification")
+        assert "other way round" in wiz.identification_text
+        await wait_for(page.isComplete, 20, "streaming again after the exchange")
+        page.tick()
+        screens(wiz, "1_sensors_identified_swapped")
+        # The exchanged labels make the swapped person's swing calibrate correctly.
+        wiz.next()
+        fill_subject(wiz, "any", None)
+        wiz.next()
+        await through_still_and_swing(wiz, None, "")
+        out = wiz.outcome
+        assert out is not None and out.ok, str(out.report)
+        assert out.calibration is not None
+        assert abs(out.calibration.lower_length_m - SIM_LOWER_M) < 0.005
+        # A second identification now finds them the right way round.
+        wiz.back()
+        wiz.back()
+        wiz.back()
+        assert wiz.currentId() == SENSORS_PAGE
+        page.identify_button.click()
+        await wait_for(lambda: wiz.identifier is None, 30, "the identification")
+        assert "✔" in wiz.identification_text
+
+    run(loop, go())
+
+
+def test_aligned_mounting_calibrates_from_the_still_pose_alone(
+    window: Any, loop: Any, store: Any, screens: Shot
+) -> None:
+    window.show()
+    wiz = CalibrationWizard(window, store=store)
+
+    async def go() -> None:
+        await to_subject_page(wiz, "good")
+        fill_subject(wiz, "aligned", (SIM_UPPER_M, SIM_LOWER_M))
+        # Aligned: the lengths cannot be left out.
+        assert not wiz.subject_page.upper_check.isEnabled()
+        screens(wiz, "2_subject_aligned")
+        wiz.next()
+        await through_still_and_swing(wiz, screens, "_aligned")
+        assert wiz.swing_page.figure.animating is False
+        screens(wiz, "5_result_aligned")
+        out = wiz.outcome
+        assert out is not None and out.ok and out.method == "aligned", str(out and out.report)
+        assert out.calibration is not None and out.calibration.method == "aligned"
+        assert out.calibration.upper_length_m == pytest.approx(SIM_UPPER_M)
+        await accept_and_track(window, wiz)
+
+    run(loop, go())
+
+
+def test_moving_during_the_still_pose_restarts_the_countdown_then_gives_advice(
+    window: Any, loop: Any, store: Any, screens: Shot
+) -> None:
+    """With the full 10 s still pose a swaying person never completes it: after three
+    restarts the result page says so (aligned mounting: no swing)."""
+    window.show()
+    wiz = CalibrationWizard(window, store=store, still_s=10.0)
+
+    async def go() -> None:
+        await to_subject_page(wiz, "moved")
+        fill_subject(wiz, "aligned", (SIM_UPPER_M, SIM_LOWER_M))
+        wiz.next()
+        await wait_for(lambda: wiz.still_restarts >= 1, 40, "a restart")
+        wiz.still_page.tick()
+        screens(wiz, "3_still_pose_moved")
+        await wait_for(lambda: wiz.currentId() == RESULT_PAGE, 60, "giving up")
+        out = wiz.outcome
+        assert out is not None and not out.ok
+        assert out.first_failure is not None and out.first_failure.name == "still_pose_steady"
+        assert "restarted 3 times" in out.advice
+        screens(wiz, "5_result_kept_moving")
+
+    run(loop, go())
+
+
+def test_previous_calibration_is_reapplied_after_a_still_pose(
+    window: Any, loop: Any, store: Any
+) -> None:
+    window.show()
+    first = CalibrationWizard(window, store=store, seed=4)
+
+    async def go() -> None:
+        await to_subject_page(first, "good")
+        fill_subject(first, "any", None)
+        first.next()
+        await through_still_and_swing(first, None, "")
+        await accept_and_track(window, first)
+        saved = store.for_subject("S01", "any")
+        assert len(saved) == 1
+        previous = saved[0].body_calibration()
+
+        again = CalibrationWizard(window, store=store, seed=4)
+        await to_subject_page(again, "good")
+        p = again.subject_page
+        p.code_edit.setText("S01")
+        assert p.previous_check.isEnabled() and p.previous_box.count() == 1
+        p.previous_check.setChecked(True)
+        assert not p.aligned_button.isEnabled()  # the mounting is the saved one
+        again.next()
+        assert again.mode == "previous"
+        await through_still_and_swing(again, None, "")
+        out = again.outcome
+        assert out is not None and out.ok and out.method == "previous", str(out and out.report)
+        cal = out.calibration
+        assert cal is not None
+        np.testing.assert_allclose(cal.upper_sensor_to_segment, previous.upper_sensor_to_segment)
+        assert cal.upper_length_m == previous.upper_length_m
+        # The heading comes from today's still pose (same room: close to the first one).
+        assert np.degrees(qt.angle_between(cal.q_enu_gb, previous.q_enu_gb)) < 5.0
+        await accept_and_track(window, again)
+        assert len(store.for_subject("S01")) == 1  # reapplying does not add an entry
+
+    run(loop, go())
+
+
+def test_still_s_default_matches_the_window(window: Any, store: Any) -> None:
+    wiz = CalibrationWizard(window, store=store)
+    assert wiz.still_s == STILL_S
+    wiz.close()
