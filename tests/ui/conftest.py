@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QCoreApplication, QSettings, QStandardPaths, Qt
 
-from threedarm_gui.ui.arm_view import ARM_RGBA
+from threedarm_gui.ui.arm_view import ARM_RGBA, JOINT_RGBA
 
 # Must happen before pytest-qt creates the QApplication: without it a second GL view in
 # the process draws nothing (pyqtgraph issues #1822, #2008).
@@ -65,6 +65,12 @@ def _arm_mask(img: np.ndarray) -> np.ndarray:
     return np.all(np.abs(img[..., :3].astype(float) - target) < 40, axis=-1)
 
 
+def _joint_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels close to the joints' colour (RGB)."""
+    target = np.array(JOINT_RGBA[:3]) * 255
+    return np.all(np.abs(img[..., :3].astype(float) - target) < 40, axis=-1)
+
+
 def _grab_rgb(view: Any, path: Path) -> np.ndarray:
     """The GL view's framebuffer as (h, w, 3) uint8 RGB, also saved to ``path``."""
     from PySide6.QtGui import QImage
@@ -80,6 +86,11 @@ def _grab_rgb(view: Any, path: Path) -> np.ndarray:
 @pytest.fixture
 def arm_mask() -> Callable[[np.ndarray], np.ndarray]:
     return _arm_mask
+
+
+@pytest.fixture
+def joint_mask() -> Callable[[np.ndarray], np.ndarray]:
+    return _joint_mask
 
 
 @pytest.fixture

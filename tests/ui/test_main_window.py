@@ -161,6 +161,7 @@ def test_live_window_screenshot_shows_arm_and_plots(
     screens_dir: Path,
     grab_rgb: Any,
     arm_mask: Any,
+    joint_mask: Any,
 ) -> None:
     window.resize(1280, 800)
     window.show()
@@ -170,12 +171,16 @@ def test_live_window_screenshot_shows_arm_and_plots(
         await window.connect_simulated("free")
         await wait_for(lambda: window.live.worker.phase == "tracking", 30, "calibration")
         await asyncio.sleep(2.0)
+        window.refresh_view()
+        # Stop streaming inside the loop: the last pose stays on screen for the grab.
+        await window.disconnect_sensors()
+        await asyncio.sleep(0.2)
 
     loop.run_until_complete(asyncio.wait_for(run(), 60))
     window.grab().save(str(screens_dir / "main_window_live.png"))
     img = grab_rgb(window.arm_view, screens_dir / "main_window_arm.png")
-    mask = arm_mask(img)
-    assert mask.sum() > 100, "the live arm is drawn"
+    mask = arm_mask(img) | joint_mask(img)  # the segments may be foreshortened
+    assert mask.sum() > 150, "the live arm is drawn"
     ys, xs = np.nonzero(mask)
     # The arm hangs from the shoulder, which the view centres: its pixels are near the middle.
     h, w = mask.shape

@@ -16,7 +16,12 @@ from collections import deque
 import numpy as np
 import pyqtgraph.opengl as gl
 from numpy.typing import NDArray
+from pyqtgraph.opengl.GLViewWidget import GLViewMixin
+from PySide6.QtCore import Qt
 from PySide6.QtGui import QVector3D
+from PySide6.QtOpenGL import QOpenGLWindow
+from PySide6.QtOpenGLWidgets import QOpenGLWidget
+from PySide6.QtWidgets import QWidget
 
 Array = NDArray[np.float64]
 
@@ -78,13 +83,15 @@ def fading_colours(n: int, rgb: tuple[float, float, float]) -> Array:
     return out
 
 
-class ArmView(gl.GLViewWidget):  # type: ignore[misc]
-    """GL stick arm; call ``set_pose`` and ``set_trails`` from the UI's repaint timer."""
+class ArmScene(GLViewMixin):  # type: ignore[misc]
+    """The stick-arm scene on a pyqtgraph GL view; combined below with a Qt GL surface.
 
-    def __init__(self, side: str = "right", parent: object = None) -> None:
-        super().__init__(parent)
+    Call ``set_pose`` and ``set_trails`` from the UI's repaint timer.
+    """
+
+    def __init__(self, side: str = "right", *qt_args: object) -> None:
+        super().__init__(*qt_args)
         self.setBackgroundColor(BACKGROUND)
-        self.setMinimumSize(320, 240)
         self._side = side
         self.paint_count = 0  # GL frames drawn (benchmark: frames/s)
         #: perf_counter time at which the newest shown sample reached the app, or None
@@ -185,3 +192,33 @@ class ArmView(gl.GLViewWidget):  # type: ignore[misc]
             distance = 2.2
         self.setCameraPosition(distance=distance, elevation=elevation, azimuth=azimuth)
         self.update()
+
+
+class ArmView(ArmScene, QOpenGLWidget):
+    """The scene as a widget (``QOpenGLWidget``): simple to embed and to grab in tests.
+
+    Qt composes a window that holds a ``QOpenGLWidget`` through OpenGL on every frame; with
+    software rendering (llvmpipe) that costs more than the scene itself, so the main window
+    uses ``ArmWindow`` instead.
+    """
+
+    def __init__(self, side: str = "right", parent: QWidget | None = None) -> None:
+        super().__init__(side, parent)
+        self.setMinimumSize(320, 240)
+        self.setFocusPolicy(Qt.FocusPolicy.ClickFocus)
+
+
+class ArmWindow(ArmScene, QOpenGLWindow):
+    """The scene as a native GL window, embedded with ``container()`` (the fast path)."""
+
+    def __init__(self, side: str = "right") -> None:
+        super().__init__(side)
+        self._container: QWidget | None = None
+
+    def container(self, parent: QWidget | None = None) -> QWidget:
+        """The widget that holds this window in a layout (created once)."""
+        if self._container is None:
+            self._container = QWidget.createWindowContainer(self, parent)
+            self._container.setMinimumSize(320, 240)
+            self._container.setFocusPolicy(Qt.FocusPolicy.ClickFocus)
+        return self._container

@@ -38,7 +38,7 @@ from threedarm_gui import __version__
 from threedarm_gui.devices import registry
 from threedarm_gui.devices.base import DeviceInfo, DeviceStatus, Discovery
 from threedarm_gui.devices.simulated import SimulatedArm, SimulatedDiscovery
-from threedarm_gui.ui.arm_view import ArmView
+from threedarm_gui.ui.arm_view import ArmWindow
 from threedarm_gui.ui.live_session import LiveSession, pipeline_tracker_factory
 from threedarm_gui.ui.plots import PlotsPanel
 from threedarm_gui.ui.recorder import RecordingMeta
@@ -107,7 +107,7 @@ class MainWindow(QMainWindow):
         self._build_widgets()
         self._build_actions()
         self.resizeDocks(
-            [self.plots_dock, self.sensors_dock], [520, 360], Qt.Orientation.Horizontal
+            [self.plots_dock, self.sensors_dock], [440, 330], Qt.Orientation.Horizontal
         )
         self._default_state = self.saveState()
         self._restore_settings()
@@ -124,8 +124,8 @@ class MainWindow(QMainWindow):
 
     # -- construction ----------------------------------------------------------------------
     def _build_widgets(self) -> None:
-        self.arm_view = ArmView(side=str(self.settings.value("side", "right")))
-        self.setCentralWidget(self.arm_view)
+        self.arm_view = ArmWindow(side=str(self.settings.value("side", "right")))
+        self.setCentralWidget(self.arm_view.container(self))
 
         self.sensors_panel = SensorsPanel()
         self.sensors_panel.scan_requested.connect(lambda k: self.run_task(self.scan(k)))
@@ -397,6 +397,7 @@ class MainWindow(QMainWindow):
         """One click demo: simulated person (still pose first, then ``movement``)."""
         self.close_replay()
         arm = self._new_sim_arm(movement)
+        self.sensors_panel.kind_box.setCurrentIndex(self.sensors_panel.kind_box.findData("sim"))
         self._discovery = SimulatedDiscovery(arm)
         self.sensors_panel.set_devices([s.info for s in arm.sources.values()])
         await self._connect_sources(dict(arm.sources))
