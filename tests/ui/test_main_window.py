@@ -177,7 +177,8 @@ def test_live_window_screenshot_shows_arm_and_plots(
         await asyncio.sleep(0.2)
 
     loop.run_until_complete(asyncio.wait_for(run(), 60))
-    window.grab().save(str(screens_dir / "main_window_live.png"))
+    # The whole screen as X shows it (the GL view is a native window, not in grab()).
+    window.screen().grabWindow(0).save(str(screens_dir / "main_window_live.png"))
     img = grab_rgb(window.arm_view, screens_dir / "main_window_arm.png")
     mask = arm_mask(img) | joint_mask(img)  # the segments may be foreshortened
     assert mask.sum() > 150, "the live arm is drawn"
