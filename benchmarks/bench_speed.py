@@ -47,10 +47,12 @@ def main() -> None:
         src = Path(d) / "long.csv"
         t0 = time.perf_counter()
         n = make_session(src, args.hours, args.rate)
+        mb = src.stat().st_size / 1e6
+        made = time.perf_counter() - t0
         print(f"session: {args.hours:g} h, 2 sensors at {args.rate:g} Hz, {n} samples, "
-              f"{src.stat().st_size / 1e6:.0f} MB (made in {time.perf_counter() - t0:.0f} s)")  # fmt: skip
-        cmd = [sys.executable, "-c", "from threedarm_gui.cli.main import main; raise SystemExit(main())",
-               "process", str(src), "-o", str(Path(d) / "out.csv")]  # fmt: skip
+              f"{mb:.0f} MB (made in {made:.0f} s)")  # fmt: skip
+        entry = "from threedarm_gui.cli.main import main; raise SystemExit(main())"
+        cmd = [sys.executable, "-c", entry, "process", str(src), "-o", str(Path(d) / "out.csv")]
         subprocess.run(cmd, check=True)  # warm-up: numba caches compile here
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True)

@@ -45,7 +45,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as exc:
         print(f"threedarm {args.command}: error: {exc}", file=sys.stderr)
         return 1
-    except (OSError, ValueError) as exc:
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"threedarm {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:
         # Anything else the input can cause still gets one line, never a traceback.
         print(f"threedarm {args.command}: error: {exc}", file=sys.stderr)
         return 1
@@ -54,4 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the package module so UserError is the class the commands raise (executed
+    # as __main__, this file would define a second one and its errors would escape).
+    from threedarm_gui.cli.main import main as _main
+
+    sys.exit(_main())
