@@ -1,0 +1,102 @@
+"""`threedarm process` and `threedarm evaluate` as a user runs them (contract)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ENTRY = "from threedarm_gui.cli.main import main; raise SystemExit(main())"
+
+
+def threedarm(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", ENTRY, *args], cwd=cwd, capture_output=True, text=True, check=False
+    )
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("cli")
+    r = threedarm("simulate", "--movement", "test3", "--seed", "5", "-o", "s.csv", cwd=d)
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def test_process_writes_contract_columns_and_calibration(session: Path) -> None:
+    r = threedarm("process", "s.csv", "-o", "out.csv", cwd=session)
+    assert r.returncode == 0, r.stderr
+    header = (session / "out.csv").read_text().splitlines()[0].split(",")
+    assert header[:7] == ["t", "elbow_x", "elbow_y", "elbow_z", "wrist_x", "wrist_y", "wrist_z"]
+    data = np.loadtxt(session / "out.csv", delimiter=",", skiprows=1)
+    assert np.all(np.isfinite(data))
+    meta = json.loads((session / "out.json").read_text())
+    assert meta["upper_length_m"] == pytest.approx(0.30)
+    assert meta["lower_length_m"] == pytest.approx(0.35)
+    for key in ("upper_sensor_to_segment", "lower_sensor_to_segment"):
+        q = np.array(meta[key])
+        assert q.shape == (4,) and np.linalg.norm(q) == pytest.approx(1.0)
+
+
+def test_evaluate_reports_table_3_2_statistics(session: Path) -> None:
+    assert threedarm("process", "s.csv", "-o", "out.csv", cwd=session).returncode == 0
+    r = threedarm(
+        "evaluate", "out.csv", "s.truth.csv", "--from", "10", "--json", "e.json", cwd=session
+    )
+    assert r.returncode == 0, r.stderr
+    assert "elbow" in r.stdout and "wrist" in r.stdout and "mean cm" in r.stdout
+    figures = json.loads((session / "e.json").read_text())["joints"]
+    assert figures["elbow"]["mean_cm"] < 0.6
+    assert figures["wrist"]["mean_cm"] < 1.2
+    assert figures["wrist"]["max_cm"] >= figures["wrist"]["mean_cm"]
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("t,sensor,ax,ay,az,gx,gy,gz,mx,my,mz\n0.0,upper,0,0,9.8,0,0,0,20,0,-40\n", "lower"),
+        ("t,sensor,ax\n", "header"),
+        ("", "empty"),
+    ],
+)
+def test_bad_files_exit_1_with_one_line(tmp_path: Path, content: str, message: str) -> None:
+    (tmp_path / "bad.csv").write_text(content)
+    r = threedarm("process", "bad.csv", "-o", "o.csv", "--upper-length", "0.3",
+                  "--lower-length", "0.35", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 1
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert message in r.stderr.lower()
+
+
+def test_session_without_still_pose_is_refused(tmp_path: Path) -> None:
+    r = threedarm("simulate", "--movement", "free", "--still", "0", "--duration", "15", "-o",
+                  "f.csv", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    r = threedarm("process", "f.csv", "-o", "o.csv", cwd=tmp_path)
+    assert r.returncode == 1 and "still pose" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_missing_lengths_are_asked_for(session: Path, tmp_path: Path) -> None:
+    (tmp_path / "s.csv").write_bytes((session / "s.csv").read_bytes())
+    r = threedarm("process", "s.csv", "-o", "o.csv", cwd=tmp_path)
+    assert r.returncode == 1 and "--upper-length" in r.stderr
+
+
+def test_nan_samples_are_skipped_and_positions_stay_finite(session: Path, tmp_path: Path) -> None:
+    lines = (session / "s.csv").read_text().splitlines()
+    for i in range(2000, 2050):
+        parts = lines[i].split(",")
+        parts[5] = "nan"
+        lines[i] = ",".join(parts)
+    (tmp_path / "n.csv").write_text("\n".join(lines) + "\n")
+    (tmp_path / "n.json").write_bytes((session / "s.json").read_bytes())
+    r = threedarm("process", "n.csv", "-o", "o.csv", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "warning" in r.stdout.lower()
+    data = np.loadtxt(tmp_path / "o.csv", delimiter=",", skiprows=1)
+    assert np.all(np.isfinite(data))
