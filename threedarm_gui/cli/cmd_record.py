@@ -201,6 +201,7 @@ def run(args: argparse.Namespace) -> int:
     from threedarm_gui.devices.ble.pair_store import remember_pair
     from threedarm_gui.devices.ble.pandlet_profile import ProfileError
     from threedarm_gui.devices.ble.recording import record
+    from threedarm_gui.devices.registry import DeviceUnavailableError
     from threedarm_gui.storage.session_writer import SessionWriter
     from threedarm_gui.storage.sidecar import sidecar_path
 
@@ -221,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
             reconnect_limit_s=args.reconnect_limit,
         )
         sources = {s: discovery.open(i, s) for s, i in infos.items()}
-    except ProfileError as exc:
+    except (ProfileError, DeviceUnavailableError) as exc:  # the latter: no usable Bluetooth
         raise UserError(str(exc)) from None
 
     def progress(statuses: dict[str, Any]) -> None:

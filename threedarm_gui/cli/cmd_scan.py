@@ -30,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from threedarm_gui.devices.ble.drivers import DRIVER_NAMES
     from threedarm_gui.devices.ble.pair_store import remembered_pair
     from threedarm_gui.devices.ble.pandlet_profile import ProfileError
+    from threedarm_gui.devices.registry import DeviceUnavailableError
 
     drivers = args.driver or list(DRIVER_NAMES)
     unknown = [d for d in drivers if d not in DRIVER_NAMES]
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         discovery = BleDiscovery(drivers, profile_path=args.profile)
         infos = asyncio.run(discovery.discover(args.timeout))
-    except ProfileError as exc:
+    except (ProfileError, DeviceUnavailableError) as exc:  # the latter: no usable Bluetooth
         raise UserError(str(exc)) from None
     except Exception as exc:  # bleak: no adapter, BlueZ not running, permission denied
         if type(exc).__name__.startswith("Bleak") or isinstance(exc, OSError | EOFError):

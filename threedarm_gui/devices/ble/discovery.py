@@ -20,7 +20,7 @@ from typing import Any
 from threedarm_gui.devices.base import DeviceInfo, Discovery
 from threedarm_gui.devices.ble.clock_alignment import SessionClock
 from threedarm_gui.devices.ble.drivers import DRIVER_NAMES, Driver, make_driver
-from threedarm_gui.devices.ble.link import ClientFactory
+from threedarm_gui.devices.ble.link import ClientFactory, unavailable_reason
 from threedarm_gui.devices.ble.pandlet_profile import ProfileError
 from threedarm_gui.devices.ble.source import BleSource
 from threedarm_gui.devices.registry import DeviceUnavailableError
@@ -43,22 +43,6 @@ class Advertisement:
 
 #: Scans for ``timeout_s`` seconds and returns what was seen (bleak's scanner, or a fake).
 Scanner = Callable[[float], Awaitable[list[Advertisement]]]
-
-
-def unavailable_reason(exc: BaseException) -> str | None:
-    """A one-line reason when ``exc`` means "no usable Bluetooth here", else None."""
-    dbus_error = str(getattr(exc, "dbus_error", "") or "")
-    if dbus_error.endswith(("ServiceUnknown", "NameHasNoOwner")):
-        return "the Bluetooth service (BlueZ bluetoothd) is not running"
-    if dbus_error.endswith("NotReady"):
-        return "the Bluetooth adapter is switched off"
-    if isinstance(exc, FileNotFoundError | ConnectionRefusedError):
-        return "no system D-Bus to reach the Bluetooth service (BlueZ)"
-    if type(exc).__name__ == "BleakBluetoothNotAvailableError":
-        return str(exc).strip().rstrip(".") or "no Bluetooth adapter"
-    if "adapter" in str(exc).lower() and "no " in str(exc).lower():
-        return str(exc).strip().rstrip(".")
-    return None
 
 
 async def bleak_scanner(timeout_s: float) -> list[Advertisement]:

@@ -61,6 +61,22 @@ def is_in_progress(exc: BaseException) -> bool:
     )
 
 
+def unavailable_reason(exc: BaseException) -> str | None:
+    """A one-line reason when ``exc`` means "no usable Bluetooth here", else None."""
+    dbus_error = str(getattr(exc, "dbus_error", "") or "")
+    if dbus_error.endswith(("ServiceUnknown", "NameHasNoOwner")):
+        return "the Bluetooth service (BlueZ bluetoothd) is not running"
+    if dbus_error.endswith("NotReady"):
+        return "the Bluetooth adapter is switched off"
+    if isinstance(exc, FileNotFoundError | ConnectionRefusedError):
+        return "no system D-Bus to reach the Bluetooth service (BlueZ)"
+    if type(exc).__name__ == "BleakBluetoothNotAvailableError":
+        return str(exc).strip().rstrip(".") or "no Bluetooth adapter"
+    if "adapter" in str(exc).lower() and "no " in str(exc).lower():
+        return str(exc).strip().rstrip(".")
+    return None
+
+
 _locks: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Lock] = (
     weakref.WeakKeyDictionary()
 )

@@ -36,6 +36,7 @@ from threedarm_gui.devices.ble.link import (
     bleak_client_factory,
     connect_lock,
     is_in_progress,
+    unavailable_reason,
 )
 
 log = logging.getLogger(__name__)
@@ -214,10 +215,14 @@ class BleSource(SampleSource):
                 await asyncio.sleep(delay)
                 delay = min(delay * 2, self.backoff_max_s)
         else:
+            why = unavailable_reason(last) if last is not None else None
             reason = (
                 last
-                if isinstance(last, ConnectionError)
-                else ConnectionError(f"cannot connect to {self.info.name} ({self.info.id}): {last}")
+                if isinstance(last, ConnectionError) and not why
+                else ConnectionError(
+                    f"cannot connect to {self.info.name} ({self.info.id}): "
+                    + (f"Bluetooth is not available: {why}" if why else str(last))
+                )
             )
             raise reason
         self._check_service(client)
