@@ -17,10 +17,16 @@ from dataclasses import replace
 
 import numpy as np
 
+from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
 from threedarm_gui.sim import MagneticDisturbance, MovementSpec, SensorModel, SimConfig, simulate
 
-FILTERS = ("ekf", "ekf-unconstrained", "3darm", "vqf", "complementary")
+FILTERS = ("ekf", "ekf-unconstrained", "ekf-thesis-lowpass", "3darm", "vqf", "complementary")
+#: The thesis's pre-processing (3.3.1): 1 Hz low-pass on the accelerometer instead of the
+#: motion compensation, to measure what it costs.
+VARIANTS = {
+    "ekf-thesis-lowpass": ("ekf", ArmEkfParams(lowpass_hz=1.0, compensate_acceleration=False)),
+}
 
 
 def cases(quick: bool) -> list[tuple[str, SimConfig]]:
@@ -51,10 +57,11 @@ def cases(quick: bool) -> list[tuple[str, SimConfig]]:
 def errors(cfg: SimConfig, filt: str) -> tuple[np.ndarray, np.ndarray]:
     res = simulate(cfg)
     assert res.truth is not None
+    name, params = VARIANTS.get(filt, (filt, ArmEkfParams()))
     out = process_session(
         res.streams,
         TrackerConfig(upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m,
-                      side=cfg.side, filter=filt),
+                      side=cfg.side, filter=name, ekf=params),
     )  # fmt: skip
     truth = res.truth.at(out.t)
     sel = out.t >= out.t[0] + cfg.movement.still_s
