@@ -110,8 +110,17 @@ def wiz_cal(wiz: CalibrationWizard) -> Any:
     return wiz.outcome.calibration
 
 
-def run(loop: Any, coro: Any, timeout_s: float = 120) -> None:
-    loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
+def run(loop: Any, window: Any, coro: Any, timeout_s: float = 120) -> None:
+    """Run the scenario on the qasync loop, then stop the sensors: no simulator task may
+    be left waiting when the loop stops (Qt would step it outside the loop)."""
+
+    async def scenario() -> None:
+        try:
+            await coro
+        finally:
+            await window.disconnect_sensors()
+
+    loop.run_until_complete(asyncio.wait_for(scenario(), timeout_s))
 
 
 def test_good_swing_execution_ends_in_tracking_with_estimated_lengths(
@@ -164,7 +173,7 @@ def test_good_swing_execution_ends_in_tracking_with_estimated_lengths(
         saved = store.for_subject("S01")
         assert len(saved) == 1 and saved[0].mounting == "any"
 
-    run(loop, go())
+    run(loop, window, go())
 
 
 BAD = {
@@ -211,7 +220,7 @@ def test_bad_execution_is_refused_with_advice_and_redo_works(
         assert wiz.outcome is not None and wiz.outcome.ok, str(wiz.outcome.report)
         await accept_and_track(window, wiz)
 
-    run(loop, go())
+    run(loop, window, go())
 
 
 def test_identification_finds_swapped_sensors_and_exchanges_them(
@@ -241,15 +250,13 @@ def test_identification_finds_swapped_sensors_and_exchanges_them(
         assert out.calibration is not None
         assert abs(out.calibration.lower_length_m - SIM_LOWER_M) < 0.005
         # A second identification now finds them the right way round.
-        wiz.back()
-        wiz.back()
-        wiz.back()
-        assert wiz.currentId() == SENSORS_PAGE
+        while wiz.currentId() != SENSORS_PAGE:
+            wiz.back()
         page.identify_button.click()
         await wait_for(lambda: wiz.identifier is None, 30, "the identification")
         assert "✔" in wiz.identification_text
 
-    run(loop, go())
+    run(loop, window, go())
 
 
 def test_aligned_mounting_calibrates_from_the_still_pose_alone(
@@ -274,7 +281,7 @@ def test_aligned_mounting_calibrates_from_the_still_pose_alone(
         assert out.calibration.upper_length_m == pytest.approx(SIM_UPPER_M)
         await accept_and_track(window, wiz)
 
-    run(loop, go())
+    run(loop, window, go())
 
 
 def test_moving_during_the_still_pose_restarts_the_countdown_then_gives_advice(
@@ -299,7 +306,7 @@ def test_moving_during_the_still_pose_restarts_the_countdown_then_gives_advice(
         assert "restarted 3 times" in out.advice
         screens(wiz, "5_result_kept_moving")
 
-    run(loop, go())
+    run(loop, window, go())
 
 
 def test_previous_calibration_is_reapplied_after_a_still_pose(
@@ -334,12 +341,14 @@ def test_previous_calibration_is_reapplied_after_a_still_pose(
         assert cal is not None
         np.testing.assert_allclose(cal.upper_sensor_to_segment, previous.upper_sensor_to_segment)
         assert cal.upper_length_m == previous.upper_length_m
-        # The heading comes from today's still pose (same room: close to the first one).
-        assert np.degrees(qt.angle_between(cal.q_enu_gb, previous.q_enu_gb)) < 5.0
+        # The heading comes from today's still pose: the simulated person faces north.
+        from threedarm_gui.sim import SimConfig
+
+        assert np.degrees(qt.angle_between(cal.q_enu_gb, SimConfig().q_enu_gb)) < 3.0
         await accept_and_track(window, again)
         assert len(store.for_subject("S01")) == 1  # reapplying does not add an entry
 
-    run(loop, go())
+    run(loop, window, go())
 
 
 def test_still_s_default_matches_the_window(window: Any, store: Any) -> None:

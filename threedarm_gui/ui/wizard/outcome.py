@@ -305,14 +305,16 @@ def refreshed_calibration(
     st = {s: still_stats(streams[s], t0, t1, s) for s in (UPPER, LOWER)}
     s2s = {UPPER: previous.upper_sensor_to_segment, LOWER: previous.lower_sensor_to_segment}
     # At the still pose each segment is aligned with GB: q_ENU_GB = q_ENU_sensor ⊗ s2s*.
-    # Keep only its heading (GB z is up by definition); average the two sensors' headings.
-    headings = [
-        heading_and_tilt(qt.multiply(st[s].q_enu_sensor, qt.conjugate(s2s[s])))[0]
+    # Keep only its heading (GB z is up by definition). Each magnetometer has its own hard
+    # iron, so each sees its own north: GB from the upper sensor, and the forearm sensor's
+    # difference as its heading offset (as the aligned mode and the swing calibration do).
+    head = {
+        s: heading_and_tilt(qt.multiply(st[s].q_enu_sensor, qt.conjugate(s2s[s])))[0]
         for s in (UPPER, LOWER)
-    ]
-    heading = math.atan2(sum(math.sin(h) for h in headings), sum(math.cos(h) for h in headings))
+    }
     changes: dict[str, Any] = {
-        "q_enu_gb": qt.from_axis_angle([0.0, 0.0, 1.0], heading),
+        "q_enu_gb": qt.from_axis_angle([0.0, 0.0, 1.0], head[UPPER]),
+        "lower_heading_offset_rad": math.remainder(head[LOWER] - head[UPPER], 2 * math.pi),
         "gyro_bias_upper_rad_s": st[UPPER].gyro_bias_rad_s,
         "gyro_bias_lower_rad_s": st[LOWER].gyro_bias_rad_s,
         "mag_norm_upper_uT": st[UPPER].mag_norm_uT,
