@@ -301,6 +301,20 @@ def _row_update(x: Array, p: Array, aux: Array, innov: float, r: float) -> None:
 
 
 @numba.njit(cache=True)
+def _lowpass3(aux: Array, o: int, v: V3, params: Array) -> V3:
+    """First-order low-pass of a 3-vector; ``aux[o:o+3]`` last input, ``aux[o+3:o+6]`` output."""
+    b0, b1, a1 = params[P_LP_B0], params[P_LP_B1], params[P_LP_A1]
+    y = (
+        b0 * v[0] + b1 * aux[o] - a1 * aux[o + 3],
+        b0 * v[1] + b1 * aux[o + 1] - a1 * aux[o + 4],
+        b0 * v[2] + b1 * aux[o + 2] - a1 * aux[o + 5],
+    )
+    _store3(aux, o, v)
+    _store3(aux, o + 3, y)
+    return y
+
+
+@numba.njit(cache=True)
 def _measure(
     f: V3, m: V3, q_pred: Q4, q_gb: Q4, aux: Array, params: Array, k: int, tilt_only: bool
 ) -> tuple[Q4, bool]:
@@ -486,24 +500,8 @@ def ekf_step(
     _store3(aux, A_PREV_W_L, w_l)
 
     if params[P_USE_LP] > 0.5:
-        b0, b1, a1 = params[P_LP_B0], params[P_LP_B1], params[P_LP_A1]
-        o = A_LP
-        yu = (
-            b0 * f_u[0] + b1 * aux[o] - a1 * aux[o + 3],
-            b0 * f_u[1] + b1 * aux[o + 1] - a1 * aux[o + 4],
-            b0 * f_u[2] + b1 * aux[o + 2] - a1 * aux[o + 5],
-        )
-        _store3(aux, o, f_u)
-        _store3(aux, o + 3, yu)
-        o = A_LP + 6
-        yl = (
-            b0 * f_l[0] + b1 * aux[o] - a1 * aux[o + 3],
-            b0 * f_l[1] + b1 * aux[o + 1] - a1 * aux[o + 4],
-            b0 * f_l[2] + b1 * aux[o + 2] - a1 * aux[o + 5],
-        )
-        _store3(aux, o, f_l)
-        _store3(aux, o + 3, yl)
-        f_u, f_l = yu, yl
+        f_u = _lowpass3(aux, A_LP, f_u, params)
+        f_l = _lowpass3(aux, A_LP + 6, f_l, params)
 
     # ---- TRIAD measurements, noise inflated by residual acceleration and rotation rate
     for k in range(2):
