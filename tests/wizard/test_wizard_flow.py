@@ -341,10 +341,10 @@ def test_previous_calibration_is_reapplied_after_a_still_pose(
         assert cal is not None
         np.testing.assert_allclose(cal.upper_sensor_to_segment, previous.upper_sensor_to_segment)
         assert cal.upper_length_m == previous.upper_length_m
-        # The heading comes from today's still pose: the simulated person faces north.
-        from threedarm_gui.sim import SimConfig
-
-        assert np.degrees(qt.angle_between(cal.q_enu_gb, SimConfig().q_enu_gb)) < 3.0
+        # The heading comes from today's still pose: same room, same sensors (and hard
+        # iron) as the first calibration, the simulated person facing the same way.
+        err = np.degrees(qt.angle_between(cal.q_enu_gb, previous.q_enu_gb))
+        assert err < 3.0, err
         await accept_and_track(window, again)
         assert len(store.for_subject("S01")) == 1  # reapplying does not add an entry
 
@@ -355,3 +355,43 @@ def test_still_s_default_matches_the_window(window: Any, store: Any) -> None:
     wiz = CalibrationWizard(window, store=store)
     assert wiz.still_s == STILL_S
     wiz.close()
+
+
+def test_ctrl_k_opens_the_wizard_from_the_main_window(window: Any, qtbot: Any) -> None:
+    from PySide6.QtGui import QKeySequence
+
+    assert window.calibrate_action.shortcut() == QKeySequence("Ctrl+K")
+    window.calibrate_action.trigger()
+    wiz = window._wizard
+    assert isinstance(wiz, CalibrationWizard) and wiz.isVisible()
+    window.calibrate_action.trigger()  # a second press brings the same wizard forward
+    assert window._wizard is wiz
+    wiz.reject()
+    assert not wiz.isVisible()
+
+
+def test_left_arm_good_execution(window: Any, loop: Any, store: Any, screens: Shot) -> None:
+    window.show()
+    wiz = CalibrationWizard(window, store=store, seed=6)
+
+    async def go() -> None:
+        wiz.show()
+        page = wiz.sensors_page
+        page.demo_button.click()
+        await wait_for(page.isComplete, 20, "simulated sensors streaming")
+        page.left_button.setChecked(True)  # the simulated person changes to the left arm
+        await wait_for(lambda: page.isComplete() and window.sim_arm.settings.side == "left",
+                       20, "the left-armed person streaming")  # fmt: skip
+        assert window.side_box.currentText() == "left"
+        wiz.next()
+        fill_subject(wiz, "any", None)
+        wiz.next()
+        await through_still_and_swing(wiz, screens, "_left")
+        out = wiz.outcome
+        assert out is not None and out.ok, str(out and out.report)
+        assert out.calibration is not None and out.calibration.side == "left"
+        assert abs(out.calibration.upper_length_m - SIM_UPPER_M) < 0.005
+        assert abs(out.calibration.lower_length_m - SIM_LOWER_M) < 0.005
+        await accept_and_track(window, wiz)
+
+    run(loop, window, go())

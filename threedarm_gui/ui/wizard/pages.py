@@ -634,7 +634,7 @@ class ResultPage(_Page):
                     f"{_turn_deg(cal.upper_sensor_to_segment):.0f}°, forearm sensor "
                     f"{_turn_deg(cal.lower_sensor_to_segment):.0f}° from aligned."
                 )
-        elif math.isfinite(out.estimated_upper_length_m):
+        elif out.estimated_upper_length_m > 0 and out.estimated_lower_length_m > 0:
             rows.append(
                 f"Estimated (not used): upper arm {100 * out.estimated_upper_length_m:.1f} cm, "
                 f"forearm {100 * out.estimated_lower_length_m:.1f} cm"

@@ -299,7 +299,8 @@ class AngleGauge(QWidget):
         p.setFont(font)
         for deg in (0, 30, 60, 90):
             p.drawLine(point(deg, r * 0.92), point(deg, r))
-            p.drawText(QRectF(point(deg, r * 0.8) - QPointF(15, 8), QSizeF(30, 16)),
+            at = point(min(deg, 84.0), r * 0.8)  # the 90° label clear of a level needle
+            p.drawText(QRectF(at - QPointF(15, 8), QSizeF(30, 16)),
                        Qt.AlignmentFlag.AlignCenter, f"{deg}°")  # fmt: skip
         if self.peak_deg > 0:
             p.setPen(_pen(BAD if self.peak_deg < self.min_deg else GOOD, 3.0))
