@@ -310,7 +310,7 @@ def test_moving_during_the_still_pose_restarts_the_countdown_then_gives_advice(
 
 
 def test_previous_calibration_is_reapplied_after_a_still_pose(
-    window: Any, loop: Any, store: Any
+    window: Any, loop: Any, store: Any, screens: Shot
 ) -> None:
     window.show()
     first = CalibrationWizard(window, store=store, seed=4)
@@ -332,6 +332,7 @@ def test_previous_calibration_is_reapplied_after_a_still_pose(
         assert p.previous_check.isEnabled() and p.previous_box.count() == 1
         p.previous_check.setChecked(True)
         assert not p.aligned_button.isEnabled()  # the mounting is the saved one
+        screens(again, "2_subject_previous")
         again.next()
         assert again.mode == "previous"
         await through_still_and_swing(again, None, "")
