@@ -78,7 +78,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=20.0, help="real-time phase length (s)")
     ap.add_argument("--accel-minutes", type=float, default=30.0, help="session minutes (phase 2)")
     ap.add_argument("--time-scale", type=float, default=6.0, help="phase 2 speed-up")
-    ap.add_argument("--repaint-hz", type=float, default=30.0)
+    ap.add_argument("--repaint-hz", type=float, default=40.0)
     args = ap.parse_args()
 
     display = None
@@ -121,8 +121,7 @@ def main() -> int:
 
         live, mem, fast = loop.run_until_complete(run())
     window.close()
-    if display is not None:
-        display.stop()
+    window.deleteLater()
 
     geo = f"{window.width()}×{window.height()}"
     print(f"## GUI benchmark: 2 simulated sensors × 100 Hz, window {geo}, Xvfb + llvmpipe\n")
@@ -150,6 +149,12 @@ def main() -> int:
         f"max {max(rss):.0f} MB; at {args.time_scale:g}×: {fast['fps']:.1f} frames/s, "
         f"CPU {fast['cpu_pct']:.0f} %"
     )
+    sys.stdout.flush()
+    if display is not None:
+        # Qt would notice its X server going away during its own teardown and abort; all
+        # output is written, so leave without that teardown.
+        display.stop()
+        os._exit(0)
     return 0
 
 

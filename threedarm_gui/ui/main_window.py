@@ -18,8 +18,8 @@ from typing import Any
 
 from PySide6.QtCore import QByteArray, QSettings, QStandardPaths, Qt, QTimer
 from PySide6.QtGui import QAction, QCloseEvent, QKeySequence
-from PySide6.QtWidgets import QComboBox as _QComboBox
 from PySide6.QtWidgets import (
+    QComboBox,
     QDockWidget,
     QDoubleSpinBox,
     QFileDialog,
@@ -42,7 +42,13 @@ from threedarm_gui.ui.arm_view import ArmWindow
 from threedarm_gui.ui.live_session import LiveSession, pipeline_tracker_factory
 from threedarm_gui.ui.plots import PlotsPanel
 from threedarm_gui.ui.recorder import RecordingMeta
-from threedarm_gui.ui.replay import FILTERS, ReplayBar, ReplayData, process_file, wrist_difference_m
+from threedarm_gui.ui.replay import (
+    LIVE_FILTERS,
+    ReplayBar,
+    ReplayData,
+    process_file,
+    wrist_difference_m,
+)
 from threedarm_gui.ui.sensors_panel import SensorsPanel
 
 log = logging.getLogger(__name__)
@@ -68,7 +74,7 @@ class MainWindow(QMainWindow):
     """The app's window. ``sim_time_scale`` speeds up simulated sensors (tests, benchmarks)."""
 
     def __init__(
-        self, *, repaint_hz: float = 30.0, sim_time_scale: float = 1.0, still_s: float = 10.0
+        self, *, repaint_hz: float = 40.0, sim_time_scale: float = 1.0, still_s: float = 10.0
     ) -> None:
         super().__init__()
         self.setWindowTitle("3DArm")
@@ -114,6 +120,7 @@ class MainWindow(QMainWindow):
         self.refresh_sessions()
 
         self.repaint_timer = QTimer(self)
+        self.repaint_timer.setTimerType(Qt.TimerType.PreciseTimer)  # coarse timers drift low
         self.repaint_timer.setInterval(max(int(1000 / repaint_hz), 1))
         self.repaint_timer.timeout.connect(self.refresh_view)
         self.repaint_timer.start()
@@ -147,13 +154,13 @@ class MainWindow(QMainWindow):
         form = QFormLayout(rec)
         self.subject_edit = QLineEdit(str(self.settings.value("subject_code", "")))
         self.subject_edit.setPlaceholderText("e.g. S01")
-        self.side_box = _QComboBox()
+        self.side_box = QComboBox()
         self.side_box.addItems(["right", "left"])
         self.side_box.setCurrentText(str(self.settings.value("side", "right")))
         self.upper_len = self._length_box(_float(self.settings, "upper_length_m", 0.30))
         self.lower_len = self._length_box(_float(self.settings, "lower_length_m", 0.35))
-        self.filter_box = _QComboBox()
-        self.filter_box.addItems(list(FILTERS))
+        self.filter_box = QComboBox()
+        self.filter_box.addItems(list(LIVE_FILTERS))
         self.filter_box.setCurrentText(str(self.settings.value("filter", "ekf")))
         self.notes_edit = QLineEdit()
         self.record_button = QPushButton("Start recording")
@@ -322,12 +329,12 @@ class MainWindow(QMainWindow):
     # -- devices ---------------------------------------------------------------------------
     def _make_tracker_factory(self, calibration: Any = None) -> Any:
         s = self.settings
-        filter_name = str(s.value("filter", FILTERS[0]))
+        filter_name = str(s.value("filter", LIVE_FILTERS[0]))
         return pipeline_tracker_factory(
             upper_length_m=_float(s, "upper_length_m", 0.30),
             lower_length_m=_float(s, "lower_length_m", 0.35),
             side=str(s.value("side", "right")),
-            filter_name=filter_name if filter_name in FILTERS else FILTERS[0],
+            filter_name=filter_name if filter_name in LIVE_FILTERS else LIVE_FILTERS[0],
             calibration=calibration,
             still_s=self.still_s,
         )
@@ -644,6 +651,7 @@ class MainWindow(QMainWindow):
         self.sensors_panel.show_status(statuses)
         rec = self.live.recorder
         if rec.recording:
+            rec.flush()
             counts = ", ".join(f"{k} {v}" for k, v in sorted(rec.counts.items()))
             self.statusBar().showMessage(f"Recording {rec.last_t_s:.1f} s ({counts})")
         dropped = self.live.queue.dropped

@@ -116,6 +116,12 @@ class Recorder:
         self.counts[sample.sensor] += 1
         self.last_t_s = max(self.last_t_s, t)
 
+    def flush(self) -> None:
+        """Push buffered rows to the file (the main window calls this twice a second, so a
+        crash loses at most the last half second even when samples stop arriving)."""
+        if self._writer is not None:
+            self._writer.flush()
+
     def stop(self) -> Path | None:
         """Close the files (the sidecar gets counts and ``complete``); returns the path."""
         w, self._writer = self._writer, None

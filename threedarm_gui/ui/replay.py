@@ -31,16 +31,17 @@ Array = NDArray[np.float64]
 log = logging.getLogger(__name__)
 
 
-def available_filters() -> tuple[str, ...]:
-    """The pipeline's filter names (``ekf`` first)."""
-    try:
-        from threedarm_gui.core.pipeline import FILTERS as names
-    except ImportError:
-        return ("ekf",)
+def available_filters(live: bool = False) -> tuple[str, ...]:
+    """The pipeline's filter names (``ekf`` first); ``live``: only those that stream."""
+    from threedarm_gui.core import pipeline
+
+    names = pipeline.STREAMING_FILTERS if live else pipeline.FILTERS
     return tuple(names)
 
 
+#: Filters a replay can be (re)processed with, and those the live tracker runs.
 FILTERS: tuple[str, ...] = available_filters()
+LIVE_FILTERS: tuple[str, ...] = available_filters(live=True)
 SPEEDS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
 
