@@ -79,3 +79,22 @@ def test_side_and_top_presets_render(
         ys, xs = np.nonzero(mask)
         extent = max(xs.max() - xs.min(), ys.max() - ys.min())
         assert extent > img.shape[0] / 5, f"{preset}: a horizontal arm must look long"
+
+
+def test_left_arm_view_mirrors_the_torso(
+    gl_ok: None, qtbot: Any, screens_dir: Path, grab_rgb: Grab, arm_mask: Mask
+) -> None:
+    view = ArmView(side="right")
+    qtbot.addWidget(view)
+    view.resize(400, 300)
+    view.show()
+    qtbot.waitExposed(view)
+    view.set_side("left")
+    # Left arm abducted to the subject's left (−y): from the front, on the viewer's right.
+    view.set_pose(np.array([0.0, -0.30, 0.0]), np.array([0.0, -0.65, 0.0]))
+    view.set_preset("front")
+    qtbot.wait(50)
+    img = grab_rgb(view, screens_dir / "arm_left_front.png")
+    _, xs = np.nonzero(arm_mask(img))
+    assert len(xs) > 100 and xs.mean() > img.shape[1] / 2
+    assert view.torso.pos[:, 1].max() > 0.3  # the torso is on the +y side of a left arm

@@ -97,12 +97,11 @@ class ArmScene(GLViewMixin):  # type: ignore[misc]
         #: perf_counter time at which the newest shown sample reached the app, or None
         self.stamp: float | None = None
         self.latencies_s: deque[float] = deque(maxlen=100_000)  # sample-to-screen, s
-        grid = gl.GLGridItem()
-        grid.setSize(2.0, 2.0)
-        grid.setSpacing(0.1, 0.1)
-        grid.translate(0.0, -0.2 if side == "right" else 0.2, FLOOR_Z_M)
-        grid.setColor((120, 120, 130, 110))
-        self.addItem(grid)
+        self.grid = gl.GLGridItem()
+        self.grid.setSize(2.0, 2.0)
+        self.grid.setSpacing(0.1, 0.1)
+        self.grid.setColor((120, 120, 130, 110))
+        self.addItem(self.grid)
         axes = np.array([[0, 0, 0], [0.25, 0, 0], [0, 0, 0], [0, 0.25, 0], [0, 0, 0], [0, 0, 0.25]])
         axes_col = np.array(
             [[1, 0.2, 0.2, 1]] * 2 + [[0.2, 1, 0.2, 1]] * 2 + [[0.3, 0.5, 1, 1]] * 2, dtype=float
@@ -138,6 +137,7 @@ class ArmScene(GLViewMixin):  # type: ignore[misc]
             pos=np.zeros((3, 3)), color=JOINT_RGBA, size=16.0, pxMode=True
         )
         self.addItem(self.joints)
+        self.set_side(side)
         self.set_pose(np.array([0.0, 0.0, -0.30]), np.array([0.0, 0.0, -0.65]))
         self.set_preset("front")
 
@@ -151,6 +151,14 @@ class ArmScene(GLViewMixin):  # type: ignore[misc]
     @property
     def side(self) -> str:
         return self._side
+
+    def set_side(self, side: str) -> None:
+        """Draw the torso and floor for a ``right`` or ``left`` arm."""
+        self._side = side
+        self.torso.setData(pos=torso_outline(side))
+        self.grid.resetTransform()
+        self.grid.translate(0.0, -0.2 if side == "right" else 0.2, FLOOR_Z_M)
+        self.update()
 
     def set_pose(self, elbow_m: Array, wrist_m: Array) -> None:
         """Elbow and wrist positions (3,) in m in GB; the shoulder is the origin."""

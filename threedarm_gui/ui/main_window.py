@@ -341,6 +341,8 @@ class MainWindow(QMainWindow):
 
     def _on_tracking_settings(self, *_: object) -> None:
         self.save_settings()
+        if self.side_box.currentText() != self.arm_view.side:
+            self.arm_view.set_side(self.side_box.currentText())
         if self.live.connected:
             self.live.set_tracker_factory(self._make_tracker_factory(self.calibration))
 
