@@ -573,6 +573,10 @@ class MainWindow(QMainWindow):
         loop = asyncio.get_running_loop()
         data = await loop.run_in_executor(None, process_file, self.replay.path, filter_name)
         self.replay_previous, self.replay = self.replay, data
+        self.replay_bar.filter_box.setCurrentText(filter_name)
+        self.statusBar().showMessage(
+            f"Replay: {data.path.name} ({filter_name}; grey: {self.replay_previous.filter_name})"
+        )
         diff = wrist_difference_m(data, self.replay_previous)
         self.replay_bar.compare_label.setText(
             f"grey: {self.replay_previous.filter_name}; wrist RMS diff {100 * diff:.1f} cm"
