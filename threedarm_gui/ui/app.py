@@ -85,7 +85,18 @@ def make_application(argv: Sequence[str]) -> object:
         QCoreApplication.setApplicationName(APP)
         QCoreApplication.setApplicationVersion(__version__)
         app = QApplication(list(argv))
+        icon = resource_path("threedarm.svg")
+        if icon.is_file():
+            from PySide6.QtGui import QIcon
+
+            app.setWindowIcon(QIcon(str(icon)))
     return app
+
+
+def resource_path(name: str) -> Path:
+    """A file of ``resources/`` (beside the package in a checkout, bundled when packaged)."""
+    base = Path(getattr(sys, "_MEIPASS", Path(__file__).resolve().parents[2]))
+    return base / "resources" / name
 
 
 def _install_excepthook(window: object) -> None:
