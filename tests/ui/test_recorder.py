@@ -83,11 +83,3 @@ def test_session_filename_is_safe() -> None:
     import datetime as dt
 
     assert session_filename("", dt.datetime(2025, 1, 2, 3, 4, 5)) == "session_20250102-030405.csv"
-
-
-def test_the_app_icon_resource_is_found() -> None:
-    from threedarm_gui.ui.app import build_parser, resource_path
-
-    assert resource_path("threedarm.svg").is_file()
-    args = build_parser().parse_args(["--demo", "--record", "out", "--duration", "3"])
-    assert args.demo and args.duration == 3.0 and str(args.record) == "out"

@@ -1,0 +1,47 @@
+"""The app entry: arguments, resources, and the headless demo run as a user would start it."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from threedarm_gui.storage import read_session
+from threedarm_gui.ui.app import build_parser, resource_path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_arguments_and_the_icon_resource() -> None:
+    assert resource_path("threedarm.svg").is_file()
+    args = build_parser().parse_args(["--demo", "--record", "out", "--duration", "3"])
+    assert args.demo and args.duration == 3.0 and str(args.record) == "out"
+
+
+def test_headless_demo_records_and_exits_0(tmp_path: Path) -> None:
+    """``python -m threedarm_gui --demo --record DIR --duration 2`` without a screen."""
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["QT_QPA_PLATFORM"] = "offscreen"
+    env["HOME"] = str(tmp_path / "home")  # settings and log stay out of the user's
+    env["XDG_DATA_HOME"] = str(tmp_path / "home" / "data")
+    env["XDG_CONFIG_HOME"] = str(tmp_path / "home" / "config")
+    r = subprocess.run(
+        [sys.executable, "-m", "threedarm_gui", "--demo", "--record", str(tmp_path / "rec"),
+         "--duration", "2", "--time-scale", "4", "--subject", "T01"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=180, check=False,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    csv = Path(r.stdout.strip().splitlines()[-1])
+    assert csv.name.startswith("T01_") and csv.is_file()
+    session = read_session(csv)
+    for sensor in ("upper", "lower"):
+        assert 190 <= len(session.streams[sensor]) <= 202  # exactly 2 s at 100 Hz
+        assert session.streams[sensor].t[-1] <= 2.0
+    meta = json.loads(csv.with_suffix(".json").read_text())
+    assert meta["complete"] is True and meta["subject_code"] == "T01"
+    assert meta["calibration"]["method"] == "aligned"
+    assert meta["side"] == "right" and meta["upper_length_m"] == 0.30
+    log = tmp_path / "home" / "data" / "3DArm" / "threedarm-gui" / "logs" / "threedarm-gui.log"
+    assert "recording to" in log.read_text(), "the log file is in the user's data folder"
