@@ -202,3 +202,43 @@ def test_no_adapter_message_from_bleak(window: Any, loop: Any, qtbot: Any, ble_k
     assert window.sensors_panel.kind == "sim"
     assert "No Bluetooth adapters found" in window.sensors_panel.notice.text()
     assert not window.errors
+
+
+def test_first_start_without_bluetooth_streams_the_simulated_person(
+    window: Any, loop: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # What a newcomer with no sensors sees: the app starts tracking the simulated person.
+    monkeypatch.setenv("DBUS_SYSTEM_BUS_ADDRESS", f"unix:path={tmp_path / 'no-such-bus'}")
+
+    async def scenario() -> None:
+        await window.start_default_sources()
+        await wait_for(
+            lambda: min(window.live.produced.get(s, 0) for s in ("upper", "lower")) > 50,
+            20,
+            "simulated samples",
+        )
+        await window.disconnect_sensors()
+
+    loop.run_until_complete(scenario())
+    assert window.sensors_panel.kind == "sim"
+    assert any("showing simulated sensors" in n for n in window.notices)
+    assert not window.errors
+
+
+def test_first_start_with_bluetooth_sensors_lists_them_and_waits(
+    window: Any, loop: Any, ble_kind: Any
+) -> None:
+    from threedarm_gui.devices.ble.discovery import Advertisement
+
+    async def two_sensors(_timeout_s: float) -> list[Any]:
+        uuid = "ef680400-9b35-4933-9b10-52ffa9740042"
+        return [
+            Advertisement("AA:00:00:00:00:01", "Thingy A", -50, [uuid]),
+            Advertisement("AA:00:00:00:00:02", "Thingy B", -60, [uuid]),
+        ]
+
+    ble_kind(lambda: BleDiscovery(scanner=two_sensors))
+    loop.run_until_complete(window.start_default_sources())
+    assert window.sensors_panel.kind == "ble"
+    assert window.sensors_panel.upper_box.count() == 2
+    assert not window.live.connected

@@ -188,6 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             if args.demo:
                 window.run_task(window.connect_simulated(args.movement))
+            else:
+                window.run_task(window.start_default_sources())
             done = asyncio.Event()
             app.lastWindowClosed.connect(done.set)  # type: ignore[attr-defined]
             loop.run_until_complete(done.wait())

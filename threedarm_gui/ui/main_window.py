@@ -373,6 +373,19 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(f"Found {len(found)} device(s).", 5000)
         return found
 
+    async def start_default_sources(self) -> None:
+        """At start: list Bluetooth sensors when there are any; otherwise connect the simulated
+        person, so a first run without hardware shows the app working at once."""
+        found = await self.scan("ble")  # falls back to kind "sim" when Bluetooth is unusable
+        if self.sensors_panel.kind_box.currentData() == "ble" and found:
+            self.statusBar().showMessage(
+                f"Found {len(found)} Bluetooth sensor(s): choose the upper-arm and forearm "
+                "sensors, then Connect."
+            )
+            return
+        self.show_notice("No Bluetooth sensors found: showing simulated sensors (demo).")
+        await self.connect_simulated(self.demo_movement)
+
     def _new_sim_arm(self, movement: str = "free") -> SimulatedArm:
         from threedarm_gui.devices.simulated import Scenario, SimSettings
 
