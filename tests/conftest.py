@@ -1,0 +1,21 @@
+"""Suite-wide rule: a test may skip on a user's machine (no ../shared data, no OpenGL, no
+dbus-daemon), but in CI (``CI=true``), where everything it needs is installed, a skip is a
+failure — so a green CI means every test really ran."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[Any]) -> Iterator[None]:
+    outcome = yield
+    report = outcome.get_result()  # type: ignore[attr-defined]
+    if os.environ.get("CI") == "true" and report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
+        report.outcome = "failed"
+        report.longrepr = f"skipped in CI, where it must run: {reason}"
