@@ -83,3 +83,15 @@ def test_session_filename_is_safe() -> None:
     import datetime as dt
 
     assert session_filename("", dt.datetime(2025, 1, 2, 3, 4, 5)) == "session_20250102-030405.csv"
+
+
+def test_metadata_learnt_while_recording_reaches_the_sidecar(tmp_path: Path) -> None:
+    from threedarm_gui.storage import read_sidecar
+    from threedarm_gui.ui.recorder import Recorder, RecordingMeta
+
+    rec = Recorder()
+    path = rec.start(tmp_path, RecordingMeta(subject_code="S9"), ("upper", "lower"))
+    rec.write(ImuSample(0.0, "upper", (0.0, 0.0, 9.8), (0.0, 0.0, 0.0), (20.0, 0.0, -40.0)))
+    rec.update_meta({"calibration": {"method": "aligned"}})
+    rec.stop()
+    assert read_sidecar(path)["calibration"] == {"method": "aligned"}

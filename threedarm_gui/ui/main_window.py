@@ -464,6 +464,8 @@ class MainWindow(QMainWindow):
         if calibration is not self.calibration:
             self.calibration_quality = None  # the tracker's own still-pose calibration
         self.calibration = calibration
+        if self.live.recorder.recording:  # calibrated after the recording started
+            self.live.recorder.update_meta({"calibration": self._calibration_json()})
 
     def open_calibration_wizard(self) -> None:
         """Open the calibration wizard (issue 5): sensors, subject, still pose, swing,
@@ -484,6 +486,8 @@ class MainWindow(QMainWindow):
         self.calibration = calibration
         self.calibration_quality = quality
         self.live.set_tracker_factory(self._make_tracker_factory(calibration))
+        if self.live.recorder.recording:
+            self.live.recorder.update_meta({"calibration": self._calibration_json()})
 
     async def connect_sources(self, sources: dict[str, Any]) -> None:
         """Connect ready-made sources (sensor → source), e.g. with exchanged labels."""

@@ -122,6 +122,12 @@ class Recorder:
         if self._writer is not None:
             self._writer.flush()
 
+    def update_meta(self, values: dict[str, Any]) -> None:
+        """Metadata learnt while recording (e.g. the calibration the tracker reaches a few
+        seconds in); written to the sidecar when the recording stops."""
+        if self._writer is not None:
+            self._writer.meta.update(values)
+
     def stop(self) -> Path | None:
         """Close the files (the sidecar gets counts and ``complete``); returns the path."""
         w, self._writer = self._writer, None
