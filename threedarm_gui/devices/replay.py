@@ -23,12 +23,11 @@ import numpy as np
 from threedarm_gui.core.samples import ImuSample, SensorStream
 from threedarm_gui.devices.base import (
     DeviceInfo,
-    DeviceState,
     DeviceStatus,
     Discovery,
-    SampleSink,
     SampleSource,
 )
+from threedarm_gui.devices.driven_source import DrivenSource
 
 log = logging.getLogger(__name__)
 
@@ -189,61 +188,23 @@ def _sample(s: SensorStream, sensor: str, i: int) -> ImuSample:
     )
 
 
-class ReplaySource(SampleSource):
+class ReplaySource(DrivenSource):
     """One sensor of a replayed session."""
 
     def __init__(self, player: ReplayPlayer, sensor: str) -> None:
+        super().__init__(player, sensor, DeviceStatus())
         self.player = player
-        self.sensor = sensor
         self.info = DeviceInfo(
             id=f"replay:{player.name}:{sensor}",
             name=f"Replay {sensor} ({player.name})",
             driver="replay",
         )
-        self._status = DeviceStatus()
-        self._sink: SampleSink | None = None
-
-    @property
-    def streaming(self) -> bool:
-        return self._sink is not None
-
-    async def connect(self) -> None:
-        self._status.state = DeviceState.CONNECTED
-
-    async def start(self, sink: SampleSink) -> None:
-        if self._status.state not in (DeviceState.CONNECTED, DeviceState.STREAMING):
-            raise ConnectionError(f"{self.info.name} is not connected")
-        self._sink = sink
-        self._status.state = DeviceState.STREAMING
-        self.player._source_started()
-
-    async def stop(self) -> None:
-        if self._sink is None:
-            return
-        self._sink = None
-        self._status.state = DeviceState.CONNECTED
-        await self.player._source_stopped()
-
-    async def disconnect(self) -> None:
-        await self.stop()
-        self._status.state = DeviceState.DISCONNECTED
 
     def status(self) -> DeviceStatus:
         s = self.player.streams[self.sensor]
         if len(s) >= 2:
             self._status.rate_hz = (len(s) - 1) / float(s.t[-1] - s.t[0])
         return replace(self._status, gaps=list(self._status.gaps))
-
-    def _deliver(self, sample: ImuSample) -> None:
-        if self._sink is None:
-            return
-        self._status.received += 1
-        self._sink(sample)
-
-    def _fail(self, message: str) -> None:
-        self._sink = None
-        self._status.state = DeviceState.FAILED
-        self._status.message = message
 
 
 class ReplayDiscovery(Discovery):

@@ -32,9 +32,9 @@ from threedarm_gui.devices.base import (
     DeviceState,
     DeviceStatus,
     Discovery,
-    SampleSink,
     SampleSource,
 )
+from threedarm_gui.devices.driven_source import DrivenSource
 
 log = logging.getLogger(__name__)
 
@@ -255,46 +255,20 @@ class SimulatedArm:
                 src._fail(f"simulator failed: {exc}")
 
 
-class SimulatedSource(SampleSource):
+class SimulatedSource(DrivenSource):
     """One simulated sensor (``upper`` or ``lower``) of a ``SimulatedArm``."""
 
     def __init__(self, arm: SimulatedArm, sensor: str) -> None:
+        super().__init__(arm, sensor, DeviceStatus(battery_pct=100, rssi=-45))
         self.arm = arm
-        self.sensor = sensor
         self.info = DeviceInfo(id=f"sim:{sensor}", name=f"Simulated {sensor} sensor", driver="sim")
-        self._status = DeviceStatus(battery_pct=100, rssi=-45)
-        self._sink: SampleSink | None = None
         self._times: deque[float] = deque(maxlen=400)
         self._last_t: float | None = None
-
-    @property
-    def streaming(self) -> bool:
-        return self._sink is not None
 
     async def connect(self) -> None:
         self._status.state = DeviceState.CONNECTING
         await asyncio.sleep(0)
-        self._status.state = DeviceState.CONNECTED
-        self._status.message = ""
-
-    async def start(self, sink: SampleSink) -> None:
-        if self._status.state not in (DeviceState.CONNECTED, DeviceState.STREAMING):
-            raise ConnectionError(f"{self.info.name} is not connected")
-        self._sink = sink
-        self._status.state = DeviceState.STREAMING
-        self.arm._source_started()
-
-    async def stop(self) -> None:
-        if self._sink is None:
-            return
-        self._sink = None
-        if self._status.state == DeviceState.STREAMING:
-            self._status.state = DeviceState.CONNECTED
-        await self.arm._source_stopped()
-
-    async def disconnect(self) -> None:
-        await self.stop()
-        self._status.state = DeviceState.DISCONNECTED
+        await super().connect()
 
     def status(self) -> DeviceStatus:
         st = self._status
@@ -302,9 +276,7 @@ class SimulatedSource(SampleSource):
             st.rate_hz = (len(self._times) - 1) / (self._times[-1] - self._times[0])
         return replace(st, gaps=list(st.gaps))
 
-    def _deliver(self, sample: ImuSample) -> None:
-        if self._sink is None:
-            return  # not started: samples of this sensor go nowhere
+    def _count(self, sample: ImuSample) -> None:
         st = self._status
         if self._last_t is not None:
             # Samples the simulator dropped (packet loss) show up as gaps in the timing.
@@ -315,12 +287,6 @@ class SimulatedSource(SampleSource):
         self._last_t = sample.t
         st.received += 1
         self._times.append(sample.t)
-        self._sink(sample)
-
-    def _fail(self, message: str) -> None:
-        self._sink = None
-        self._status.state = DeviceState.FAILED
-        self._status.message = message
 
 
 class SimulatedDiscovery(Discovery):
