@@ -1,0 +1,213 @@
+"""Live heading refinement from the elbow axis after a swing calibration is accepted.
+
+A swing cannot see its plane turned about the vertical; elbow flexion during the tracking
+that follows can (:class:`~threedarm_gui.core.swing_calibration.ElbowAxisRefiner`). This
+module runs that refiner on the live samples of a :class:`~threedarm_gui.ui.live_session.
+LiveSession` and hands the refined calibration back to the main window.
+
+Threads: the listener only appends each sample to a list (loop / UI thread, no work). A
+timer moves the new samples, in batches, to a one-thread executor that owns the refiner:
+its attempts solve a joint-axis fit on the whole buffer (≈ 40 ms for 10 s of data, ≈ 250 ms
+for 120 s), which would stall the repaint if it ran on the UI thread.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, Protocol
+
+from PySide6.QtCore import QObject, QTimer, Signal
+
+from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.samples import ImuSample
+from threedarm_gui.core.swing_calibration import (
+    ElbowAxisRefiner,
+    ElbowAxisReport,
+    RefinerStatus,
+)
+
+log = logging.getLogger(__name__)
+
+#: Key of the refinement's report in the calibration's quality report (the sidecar).
+REPORT_KEY = "elbow_refinement"
+#: Samples kept from before the calibration is applied (s): the rest after the swing, in
+#: the calibration pose, which the refiner integrates the sensors' relative turn from.
+PREROLL_S = 2.0
+
+
+class _Session(Protocol):
+    def add_listener(self, f: Any) -> None: ...
+    def remove_listener(self, f: Any) -> None: ...
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def report_to_json(report: ElbowAxisReport) -> dict[str, Any]:
+    """The refinement's report for the sidecar (angles in degrees, ``t_anchor_s`` in s)."""
+    return {
+        "ok": report.ok,
+        "heading_correction_deg": _finite(report.heading_correction_deg),
+        "heading_std_deg": _finite(report.heading_std_deg),
+        "axis_tilt_deg": _finite(report.axis_tilt_deg),
+        "t_anchor_s": _finite(report.t_anchor),
+        "checks": [
+            {
+                "name": c.name,
+                "passed": c.passed,
+                "severity": c.severity,
+                "measured": _finite(c.measured),
+                "limit": _finite(c.limit),
+                "unit": c.unit,
+                "message": c.message,
+            }
+            for c in report.checks.checks
+        ],
+    }
+
+
+def wants_refinement(calibration: Any, quality: dict[str, Any] | None) -> bool:
+    """True for a swing calibration that has not been refined from the elbow yet."""
+    if getattr(calibration, "method", None) != "swing":
+        return False
+    return quality is None or REPORT_KEY not in quality
+
+
+class LiveElbowRefinement(QObject):
+    """Runs an :class:`ElbowAxisRefiner` on the samples of ``session`` after :meth:`start`.
+
+    Signals: ``status_changed(str)`` (the message for the user, when it changes),
+    ``refined(BodyCalibration, dict)`` (the refined calibration and :func:`report_to_json`),
+    ``gave_up(str)`` (why, after ``max_tracking_s`` without success). ``refiner_options``
+    go to :class:`ElbowAxisRefiner` (``min_tracking_s``, ``retry_every_s``,
+    ``max_tracking_s``, ``limits``).
+    """
+
+    status_changed = Signal(str)
+    refined = Signal(object, dict)
+    gave_up = Signal(str)
+
+    def __init__(
+        self,
+        session: _Session,
+        *,
+        poll_ms: int = 200,
+        preroll_s: float = PREROLL_S,
+        parent: QObject | None = None,
+        **refiner_options: Any,
+    ) -> None:
+        super().__init__(parent)
+        self._session = session
+        self._preroll_s = preroll_s
+        self._options = refiner_options
+        self._recent: deque[ImuSample] = deque()  # the last preroll_s, while idle
+        self._pending: list[ImuSample] = []  # not yet handed to the refiner
+        self._refiner: ElbowAxisRefiner | None = None
+        self._future: Future[RefinerStatus] | None = None
+        self._executor = ThreadPoolExecutor(1, thread_name_prefix="elbow-refiner")
+        self.status: RefinerStatus | None = None
+        self.busy_s_max = 0.0  # longest batch in the executor (s), for the log / tests
+        self._timer = QTimer(self)
+        self._timer.setInterval(poll_ms)
+        self._timer.timeout.connect(self._tick)
+        session.add_listener(self._on_sample)
+
+    @property
+    def active(self) -> bool:
+        return self._refiner is not None
+
+    @property
+    def refiner(self) -> ElbowAxisRefiner | None:
+        """The running refiner (read it only while no batch runs: see :attr:`idle`)."""
+        return self._refiner
+
+    @property
+    def idle(self) -> bool:
+        return self._future is None
+
+    # -- control ---------------------------------------------------------------------------
+    def start(self, calibration: BodyCalibration) -> None:
+        """Refine ``calibration`` from the samples of the last ``preroll_s`` on."""
+        self.stop()
+        self._refiner = ElbowAxisRefiner(calibration, **self._options)
+        self._pending = list(self._recent)
+        self._recent.clear()
+        self.status = None
+        self._timer.start()
+        log.info("heading refinement from the elbow started (%d samples of pre-roll)",
+                 len(self._pending))  # fmt: skip
+
+    def stop(self) -> None:
+        """Forget the running refinement (a new calibration or connection)."""
+        self._timer.stop()
+        self._refiner = None
+        self._pending = []
+        self._future = None  # a running batch finishes on its own; its result is dropped
+
+    def close(self) -> None:
+        self.stop()
+        self._session.remove_listener(self._on_sample)
+        self._executor.shutdown(wait=False, cancel_futures=True)
+
+    # -- plumbing --------------------------------------------------------------------------
+    def _on_sample(self, sample: ImuSample) -> None:
+        """Every live sample (loop thread): keep it, nothing more."""
+        if self._refiner is not None:
+            self._pending.append(sample)
+            return
+        recent = self._recent
+        recent.append(sample)
+        while recent and recent[0].t < sample.t - self._preroll_s:
+            recent.popleft()
+
+    def _tick(self) -> None:
+        fut = self._future
+        if fut is not None:
+            if not fut.done():
+                return
+            self._future = None
+            self._finished(fut)
+            if self._refiner is None:
+                return
+        refiner = self._refiner
+        if refiner is None or not self._pending:
+            return
+        batch, self._pending = self._pending, []
+        self._future = self._executor.submit(self._push, refiner, batch)
+
+    def _push(self, refiner: ElbowAxisRefiner, batch: list[ImuSample]) -> RefinerStatus:
+        import time
+
+        t0 = time.perf_counter()
+        status = refiner.push_many(batch)
+        self.busy_s_max = max(self.busy_s_max, time.perf_counter() - t0)
+        return status
+
+    def _finished(self, fut: Future[RefinerStatus]) -> None:
+        refiner = self._refiner
+        if refiner is None:
+            return
+        try:
+            status = fut.result()
+        except Exception as exc:  # the refinement is optional: say so, keep tracking
+            log.exception("heading refinement failed")
+            self.stop()
+            self.gave_up.emit(f"Heading not refined ({type(exc).__name__}: {exc}).")
+            return
+        changed = self.status is None or status.message != self.status.message
+        self.status = status
+        if status.state == "refined" and refiner.report is not None:
+            cal, report = refiner.calibration, report_to_json(refiner.report)
+            log.info("heading refined from the elbow: %s", report)
+            self.stop()
+            self.refined.emit(cal, report)
+        elif status.state == "gave_up":
+            log.info("heading not refined: %s", refiner.report)
+            self.stop()
+            self.gave_up.emit(f"{status.message} The swing calibration is kept.")
+        elif changed:
+            self.status_changed.emit(status.message)
