@@ -39,6 +39,7 @@ from threedarm_gui.devices import registry
 from threedarm_gui.devices.base import DeviceInfo, DeviceStatus, Discovery
 from threedarm_gui.devices.simulated import SimulatedArm, SimulatedDiscovery
 from threedarm_gui.ui.arm_view import ArmWindow
+from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement, wants_refinement
 from threedarm_gui.ui.live_session import LiveSession, pipeline_tracker_factory
 from threedarm_gui.ui.plots import PlotsPanel
 from threedarm_gui.ui.recorder import RecordingMeta
@@ -101,6 +102,11 @@ class MainWindow(QMainWindow):
         self.calibration: Any = None
         self.calibration_quality: dict[str, Any] | None = None  # the wizard's quality report
         self._wizard: Any = None
+        # After a swing calibration: the heading refined from elbow motion (issues 3/5).
+        self.elbow_refinement = LiveElbowRefinement(self.live, parent=self)
+        self.elbow_refinement.status_changed.connect(self._on_refinement_status)
+        self.elbow_refinement.refined.connect(self._on_heading_refined)
+        self.elbow_refinement.gave_up.connect(self._on_refinement_gave_up)
 
         # Replay state
         self.replay: ReplayData | None = None
@@ -428,6 +434,7 @@ class MainWindow(QMainWindow):
         self.close_replay()
         self.calibration = None
         self.calibration_quality = None
+        self.elbow_refinement.stop()
         self.live.set_tracker_factory(self._make_tracker_factory())
         self.statusBar().showMessage("Connecting…")
         await self.live.connect_sources(sources)
@@ -488,6 +495,27 @@ class MainWindow(QMainWindow):
         self.live.set_tracker_factory(self._make_tracker_factory(calibration))
         if self.live.recorder.recording:
             self.live.recorder.update_meta({"calibration": self._calibration_json()})
+        if wants_refinement(calibration, quality):
+            self.elbow_refinement.start(calibration)
+        else:  # another calibration, or the refined one itself
+            self.elbow_refinement.stop()
+
+    def _on_refinement_status(self, message: str) -> None:
+        self.sensors_panel.show_notice(message)
+        self.statusBar().showMessage(message, 15000)
+
+    def _on_heading_refined(self, calibration: Any, report: dict[str, Any]) -> None:
+        quality = dict(self.calibration_quality or {})
+        quality["elbow_refinement"] = report
+        self.apply_calibration(calibration, quality)
+        deg = abs(report["heading_correction_deg"])
+        msg = f"Heading refined from the elbow: {deg:.1f}° correction."
+        self.sensors_panel.show_notice(msg)
+        self.show_notice(msg)
+
+    def _on_refinement_gave_up(self, message: str) -> None:
+        self.sensors_panel.show_notice(message)
+        self.show_notice(message)
 
     async def connect_sources(self, sources: dict[str, Any]) -> None:
         """Connect ready-made sources (sensor → source), e.g. with exchanged labels."""
@@ -691,6 +719,7 @@ class MainWindow(QMainWindow):
         )
 
     async def shutdown(self) -> None:
+        self.elbow_refinement.close()
         await self.live.shutdown()
 
     def closeEvent(self, event: QCloseEvent) -> None:
