@@ -19,6 +19,7 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Protocol
 
+import shiboken6
 from PySide6.QtCore import QObject, QTimer, Signal
 
 from threedarm_gui.core.body_calibration import BodyCalibration
@@ -143,7 +144,8 @@ class LiveElbowRefinement(QObject):
 
     def stop(self) -> None:
         """Forget the running refinement (a new calibration or connection)."""
-        self._timer.stop()
+        if shiboken6.isValid(self._timer):  # the window may already be deleted at shutdown
+            self._timer.stop()
         self._refiner = None
         self._pending = []
         self._future = None  # a running batch finishes on its own; its result is dropped
