@@ -129,15 +129,13 @@ def test_turned_swing_plane_is_refined_live_and_the_wrist_error_drops(
         assert msg.startswith("Heading refined from the elbow: ") and "° correction" in msg
         assert window.sensors_panel.notice.text() == msg
 
-        # Tracking restarts with the refined calibration; let it settle, then compare.
+        # The running tracker takes the refined calibration over (no restart); compare.
         await wait_for(lambda: window.sim_arm.session_time_s > t_refined + 14.0, 20, "tracking")
         logger.cancel()
         before = log.wrist_rms_m(t_accept + 2.0, t_refined)
         after = log.wrist_rms_m(t_refined + 2.0, window.sim_arm.session_time_s)
-        # NOT asserted (known failure): the tracker rebuilt mid-movement with any calibration
-        # (the swing one too) tracks the wrist 40-80 cm off for at least 14 s, so the error
-        # after the refinement is far above the 6 cm before it. See the report.
-        assert np.isfinite(after) and before < 0.15, (before, after)
+        assert before < 0.15, before
+        assert after < before, (before, after)
 
         window.toggle_recording()
         (sidecar,) = window.sessions_folder.glob("*.json")

@@ -400,6 +400,19 @@ def _rederive_references(aux: Array, calib: Array, k: int) -> None:
 
 
 @numba.njit(cache=True)
+def rederive_magnetic_references(aux: Array, calib: Array) -> None:
+    """After a change of calibration: each sensor's view of GB and its field references, from
+    the new calibration (and the hard iron, where already known)."""
+    aux[A_QGB : A_QGB + 4] = calib[C_QGB : C_QGB + 4]
+    aux[A_QGB + 4 : A_QGB + 8] = calib[C_QGB_L : C_QGB_L + 4]
+    for k in range(2):
+        aux[A_REF_NORM + k] = calib[C_MAG_NORM + k]
+        aux[A_REF_DIP + k] = calib[C_MAG_DIP + k]
+        if aux[A_HI_VALID + k] > 0.5 and calib[C_HAS_STILL] > 0.5:
+            _rederive_references(aux, calib, k)
+
+
+@numba.njit(cache=True)
 def ekf_step(
     x: Array,
     p: Array,

@@ -233,6 +233,36 @@ class _EkfRunner:
         )  # fmt: skip
         self.t_prev = t
 
+    def recalibrate(self, old: BodyCalibration, new: BodyCalibration) -> None:
+        """Switch to ``new`` mid-stream without losing the filter's state.
+
+        The sensors have not moved, only our description of them: with ``D = q_enu_gb'* ⊗
+        q_enu_gb`` (old GB coordinates to new) and ``C_k = s2s_old ⊗ s2s_new*`` each segment
+        state becomes ``D ⊗ q_k ⊗ C_k`` and the covariance ``M P Mᵀ`` for that linear map; the
+        hard-iron fit (sensor axes) is kept and the magnetic references are re-derived.
+        """
+        if self.aux[arm_ekf.A_INIT] < 0.5:
+            self.calib_vec = arm_ekf.calibration_vector(new)
+            return
+        d = qt.multiply(qt.conjugate(new.q_enu_gb), old.q_enu_gb)
+        m = np.zeros((8, 8))
+        pairs = (
+            (old.upper_sensor_to_segment, new.upper_sensor_to_segment),
+            (old.lower_sensor_to_segment, new.lower_sensor_to_segment),
+        )
+        for k, (s_old, s_new) in enumerate(pairs):
+            c = qt.multiply(s_old, qt.conjugate(s_new))
+            # Columns of the map q ↦ D ⊗ q ⊗ C, applied to the basis quaternions.
+            block = np.column_stack([qt.multiply(qt.multiply(d, e), c) for e in np.eye(4)])
+            m[4 * k : 4 * k + 4, 4 * k : 4 * k + 4] = block
+            # The previous segment-frame gyro reading (for ω̇) moves into the new segment frame.
+            o = arm_ekf.A_PREV_W_U + 3 * k
+            self.aux[o : o + 3] = qt.rotate(qt.conjugate(c), self.aux[o : o + 3])
+        self.x[:] = m @ self.x
+        self.p[:, :] = m @ self.p @ m.T
+        self.calib_vec = arm_ekf.calibration_vector(new)
+        arm_ekf.rederive_magnetic_references(self.aux, self.calib_vec)
+
     def run(self, ps: PairedStreams) -> Array:
         out = np.empty((ps.t.shape[0], 8))
         c = np.ascontiguousarray
@@ -364,6 +394,14 @@ class ArmTracker:
     def constraint_value(self) -> float:
         """Last ``Y_U · Z_L`` before the constraint update (≈ elbow abduction in rad)."""
         return float(self._runner.aux[arm_ekf.A_CONSTRAINT]) if self._runner else math.nan
+
+    def update_calibration(self, calibration: BodyCalibration) -> None:
+        """Use ``calibration`` from now on, keeping the live state (e.g. after the heading was
+        refined from the elbow axis while tracking): the arm does not jump and the filter
+        does not restart, where a new tracker would wait for a new still pose."""
+        if self._runner is not None and self._calibration is not None:
+            self._runner.recalibrate(self._calibration, calibration)
+        self._calibration = calibration
 
     def push(self, sample: ImuSample) -> list[ArmPose]:
         """Add one sample; returns the poses that became computable (possibly none)."""

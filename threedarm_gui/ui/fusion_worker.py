@@ -100,6 +100,7 @@ class FusionWorker(QThread):
         self.queue = queue
         self._factory = tracker_factory
         self._tracker: Tracker | None = None
+        self._pending_calibration: Any = None
         self.poses = RingBuffer(pose_capacity, len(POSE_COLUMNS))
         self.raw = {s: RingBuffer(raw_capacity, len(RAW_COLUMNS)) for s in sensors}
         self._poll_s = poll_s
@@ -118,6 +119,11 @@ class FusionWorker(QThread):
     def phase(self) -> str:
         return self._phase
 
+    def request_recalibration(self, calibration: Any) -> None:
+        """Hand the running tracker a new calibration (e.g. a refined heading), keeping its
+        state; applied by the worker thread between batches."""
+        self._pending_calibration = calibration
+
     def request_reset(self) -> None:
         """Start over with a new tracker (new connection, new calibration)."""
         self._reset.set()
@@ -131,6 +137,9 @@ class FusionWorker(QThread):
             while not self._stop.is_set():
                 if self._reset.is_set():
                     self._start_over()
+                pending, self._pending_calibration = self._pending_calibration, None
+                if pending is not None and hasattr(self._tracker, "update_calibration"):
+                    self._tracker.update_calibration(pending)
                 batch = self.queue.drain(256)  # small batches: stop and reset stay responsive
                 if not batch:
                     time.sleep(self._poll_s)

@@ -95,6 +95,12 @@ class LiveSession(QObject):
         self.worker._factory = factory
         self.worker.request_reset()
 
+    def update_calibration(self, calibration: Any, factory: Callable[[], Tracker]) -> None:
+        """A better calibration for the same sensors and mounting: the running tracker takes
+        it without restarting (no new still pose); ``factory`` serves later restarts."""
+        self.worker._factory = factory
+        self.worker.request_recalibration(calibration)
+
     @property
     def connected(self) -> bool:
         return bool(self.sources)

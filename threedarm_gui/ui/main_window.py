@@ -507,7 +507,13 @@ class MainWindow(QMainWindow):
     def _on_heading_refined(self, calibration: Any, report: dict[str, Any]) -> None:
         quality = dict(self.calibration_quality or {})
         quality["elbow_refinement"] = report
-        self.apply_calibration(calibration, quality)
+        # Same sensors, same mounting, better heading: the running tracker takes it over
+        # without a restart (a new tracker would need a new still pose and lose the arm).
+        self.calibration = calibration
+        self.calibration_quality = quality
+        self.live.update_calibration(calibration, self._make_tracker_factory(calibration))
+        if self.live.recorder.recording:
+            self.live.recorder.update_meta({"calibration": self._calibration_json()})
         deg = abs(report["heading_correction_deg"])
         msg = f"Heading refined from the elbow: {deg:.1f}° correction."
         self.sensors_panel.show_notice(msg)
