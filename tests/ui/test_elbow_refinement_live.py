@@ -48,9 +48,10 @@ class _PoseLog:
 
     async def run(self) -> None:
         while True:
-            for row in self.window.live.worker.poses.latest(400):
+            # Generous reads: under load the worker catches up in bursts between two polls.
+            for row in self.window.live.worker.poses.latest(4000):
                 self.rows[float(row[0])] = row
-            await asyncio.sleep(0.1)
+            await asyncio.sleep(0.05)
 
     def wrist_rms_m(self, t_from: float, t_to: float) -> float:
         """RMS (m) of tracked minus true wrist, in GB, over the poses in [t_from, t_to) s."""
@@ -136,6 +137,8 @@ def test_turned_swing_plane_is_refined_live_and_the_wrist_error_drops(
         after = log.wrist_rms_m(t_refined + 2.0, window.sim_arm.session_time_s)
         assert before < 0.15, before
         assert after < before, (before, after)
+        # The refined calibration is what "use a previous calibration" offers next time.
+        assert "elbow_refinement" in store.load()[-1].quality
 
         window.toggle_recording()
         (sidecar,) = window.sessions_folder.glob("*.json")

@@ -85,6 +85,7 @@ class MainWindow(QMainWindow):
         self.still_s = still_s  # aligned calibration: still pose length (s), sim and tracker
         self.sim_arm: SimulatedArm | None = None
         self.demo_movement = "free"  # what the one-click demo's simulated person does
+        self.calibration_store: Any = None  # the wizard's saved calibrations, once it ran
         self.errors: list[str] = []
         self.notices: list[str] = []
         self._notice_time = -1e9
@@ -514,6 +515,12 @@ class MainWindow(QMainWindow):
         self.live.update_calibration(calibration, self._make_tracker_factory(calibration))
         if self.live.recorder.recording:
             self.live.recorder.update_meta({"calibration": self._calibration_json()})
+        store = self.calibration_store
+        if store is not None and quality.get("subject_code") and quality.get("mounting"):
+            try:  # the next "use a previous calibration" offers the refined one
+                store.add(quality["subject_code"], quality["mounting"], calibration, quality)
+            except OSError as exc:
+                self.show_error(f"The refined calibration could not be saved: {exc}")
         deg = abs(report["heading_correction_deg"])
         msg = f"Heading refined from the elbow: {deg:.1f}° correction."
         self.sensors_panel.show_notice(msg)

@@ -454,6 +454,7 @@ class CalibrationWizard(QWizard):
         h.side_box.setCurrentText(cal.side)
         h.upper_len.setValue(cal.upper_length_m)
         h.lower_len.setValue(cal.lower_length_m)
+        h.calibration_store = self.store  # a heading refined later is saved there too
         h.apply_calibration(cal, quality)
         if out.method != "previous":
             try:
