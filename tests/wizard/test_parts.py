@@ -221,3 +221,19 @@ def test_sample_buffer_cuts_streams_by_time() -> None:
     st = buf.streams(1.0, 1.2)
     assert st["upper"].t[0] == pytest.approx(1.0) and st["upper"].t[-1] == pytest.approx(1.2)
     assert buf.last_t() == pytest.approx(1.49)
+
+
+def test_length_checks_are_not_listed_after_a_sensor_swap() -> None:
+    from threedarm_gui.core.swing_calibration import QualityCheck, QualityReport
+    from threedarm_gui.ui.wizard.outcome import shown_checks
+
+    def check(name: str, passed: bool) -> QualityCheck:
+        return QualityCheck(name, passed, 1.0, 1.0, "cm", "advice")
+
+    lengths = [check("upper_length_plausible", False), check("lower_length_plausible", False)]
+    swapped = QualityReport(
+        [check("swing_amplitude", True), check("sensors_order", False), *lengths]
+    )
+    assert [c.name for c in shown_checks(swapped)] == ["swing_amplitude", "sensors_order"]
+    fine = QualityReport([check("sensors_order", True), *lengths])
+    assert len(shown_checks(fine)) == 3

@@ -152,6 +152,22 @@ def calibration_score(report: QualityReport) -> int:
 _NO_VALUE = frozenset({"sensors_order"})
 
 
+#: Checks whose figures mean nothing once the sensors are found swapped (the lengths then
+#: come out of the wrong radii, e.g. a negative forearm).
+_MOOT_WHEN_SWAPPED = (
+    "upper_length_plausible",
+    "lower_length_plausible",
+    "upper_length_agrees",
+    "lower_length_agrees",
+)
+
+
+def shown_checks(report: QualityReport) -> list[QualityCheck]:
+    """The checks to list for the user: all, except length checks after a sensor swap."""
+    swapped = any(c.name == "sensors_order" and not c.passed for c in report.checks)
+    return [c for c in report.checks if not (swapped and c.name in _MOOT_WHEN_SWAPPED)]
+
+
 def check_line(c: QualityCheck) -> str:
     """One line in plain words: title, what was measured, and for a failure what to do."""
     title = CHECK_TITLES.get(c.name, c.name.replace("_", " ").capitalize())

@@ -35,7 +35,7 @@ from PySide6.QtWidgets import (
 from threedarm_gui.core.swing_calibration.phases import DONE, MOVED, STILL, SWINGING
 from threedarm_gui.devices import registry
 from threedarm_gui.devices.sim_scenarios import EXECUTIONS
-from threedarm_gui.ui.wizard.outcome import check_line
+from threedarm_gui.ui.wizard.outcome import check_line, shown_checks
 from threedarm_gui.ui.wizard.pictures import AngleGauge, CountdownRing, PersonFigure
 
 if TYPE_CHECKING:
@@ -606,7 +606,7 @@ class ResultPage(_Page):
                 "starts again from the still pose)."
             )
         self.details.setText(self._details(out))
-        self.checks.setText("\n".join(check_line(c) for c in out.report.checks))
+        self.checks.setText("\n".join(check_line(c) for c in shown_checks(out.report)))
         self.completeChanged.emit()
 
     @staticmethod
