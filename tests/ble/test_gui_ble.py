@@ -6,17 +6,18 @@ falls back to simulated sensors with the reason, and no error box."""
 from __future__ import annotations
 
 import asyncio
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from tests.qt_support import isolated_settings, qasync_loop, wait_for
+
 pytest.importorskip("pytestqt")
 qasync = pytest.importorskip("qasync")
 
-from PySide6.QtCore import QCoreApplication, QSettings, QStandardPaths, Qt  # noqa: E402
+from PySide6.QtCore import QCoreApplication, Qt  # noqa: E402
 
 from threedarm_gui.devices import registry  # noqa: E402
 from threedarm_gui.devices.base import DeviceInfo  # noqa: E402
@@ -34,19 +35,12 @@ QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
 
 
 @pytest.fixture(autouse=True)
-def private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+def private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
     """Empty QSettings and pair store of the test's own, never the user's."""
-    folder = tmp_path / "settings"
-    folder.mkdir()
     QCoreApplication.setOrganizationName("3DArm-tests")
     QCoreApplication.setApplicationName("threedarm-gui-ble-tests")
-    QStandardPaths.setTestModeEnabled(True)
-    QSettings.setDefaultFormat(QSettings.Format.IniFormat)
-    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(folder))
-    QSettings().clear()
     monkeypatch.setenv("THREEDARM_CONFIG_DIR", str(tmp_path / "config"))
-    yield
-    QSettings().clear()
+    yield from isolated_settings(tmp_path / "settings")
 
 
 @pytest.fixture
@@ -63,11 +57,7 @@ def ble_kind() -> Iterator[Any]:
 
 @pytest.fixture
 def loop(qapp: Any) -> Iterator[Any]:
-    lp = qasync.QEventLoop(qapp)
-    asyncio.set_event_loop(lp)
-    yield lp
-    lp.close()
-    asyncio.set_event_loop(None)
+    yield from qasync_loop(qapp)
 
 
 @pytest.fixture
@@ -79,14 +69,6 @@ def window(qtbot: Any, loop: Any, tmp_path: Path) -> Iterator[Any]:
     w.set_sessions_folder(tmp_path / "sessions")
     yield w
     loop.run_until_complete(w.shutdown())
-
-
-async def wait_for(cond: Any, timeout_s: float, what: str) -> None:
-    t_end = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > t_end:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.02)
 
 
 def labels(box: Any) -> list[str]:

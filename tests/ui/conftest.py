@@ -9,8 +9,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QCoreApplication, QSettings, QStandardPaths, Qt
+from PySide6.QtCore import QCoreApplication, Qt
 
+from tests.qt_support import isolated_settings, qasync_loop
 from threedarm_gui.ui.arm_view import ARM_RGBA, JOINT_RGBA
 
 # Must happen before pytest-qt creates the QApplication: without it a second GL view in
@@ -23,14 +24,12 @@ QCoreApplication.setApplicationName("threedarm-gui-tests")
 @pytest.fixture(autouse=True)
 def temp_settings(tmp_path: Path) -> Iterator[Path]:
     """Every test gets empty QSettings and test-mode standard paths."""
-    folder = tmp_path / "settings"
-    folder.mkdir()
-    QStandardPaths.setTestModeEnabled(True)
-    QSettings.setDefaultFormat(QSettings.Format.IniFormat)
-    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(folder))
-    QSettings().clear()
-    yield folder
-    QSettings().clear()
+    yield from isolated_settings(tmp_path / "settings")
+
+
+@pytest.fixture
+def loop(qapp: Any) -> Iterator[Any]:
+    yield from qasync_loop(qapp)
 
 
 @pytest.fixture

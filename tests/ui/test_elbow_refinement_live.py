@@ -17,11 +17,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.qt_support import wait_for
 from tests.wizard.conftest import (  # noqa: F401  (the wizard's fixtures, used by name)
-    loop,
     store,
     temp_settings,
-    wait_for,
     window,
 )
 from tests.wizard.test_wizard_flow import fill_subject, through_still_and_swing, to_subject_page
@@ -78,7 +77,7 @@ def _mount_err_deg(cal: BodyCalibration) -> float:
 def test_turned_swing_plane_is_refined_live_and_the_wrist_error_drops(
     sim_seed: int,
     window: Any,  # noqa: F811
-    loop: Any,  # noqa: F811
+    loop: Any,
     store: Any,  # noqa: F811
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -5,7 +5,6 @@ replay it (scrub, play, reprocess), and render the arm."""
 from __future__ import annotations
 
 import asyncio
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -14,6 +13,7 @@ import numpy as np
 import pytest
 import qasync
 
+from tests.qt_support import wait_for
 from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.storage import read_session
 from threedarm_gui.ui.main_window import MainWindow
@@ -23,29 +23,12 @@ STILL_S = 3.0  # a shorter still pose (simulated person and tracker alike) keeps
 
 
 @pytest.fixture
-def loop(qapp: Any) -> Iterator[qasync.QEventLoop]:
-    lp = qasync.QEventLoop(qapp)
-    asyncio.set_event_loop(lp)
-    yield lp
-    lp.close()  # also shuts down its worker-thread executor
-    asyncio.set_event_loop(None)
-
-
-@pytest.fixture
 def window(qtbot: Any, loop: qasync.QEventLoop, tmp_path: Path) -> Iterator[MainWindow]:
     w = MainWindow(sim_time_scale=TIME_SCALE, still_s=STILL_S)
     qtbot.addWidget(w)
     w.set_sessions_folder(tmp_path / "sessions")
     yield w
     loop.run_until_complete(w.shutdown())
-
-
-async def wait_for(cond: Any, timeout_s: float, what: str) -> None:
-    t_end = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > t_end:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.02)
 
 
 def test_record_ten_seconds_keeps_every_sample_then_replay(

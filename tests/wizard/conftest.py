@@ -3,16 +3,16 @@ main window on simulated sensors running faster than real time, and a screenshot
 
 from __future__ import annotations
 
-import asyncio
 import os
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 import qasync
-from PySide6.QtCore import QCoreApplication, QSettings, QStandardPaths, Qt
+from PySide6.QtCore import QCoreApplication, QSettings, Qt
+
+from tests.qt_support import isolated_settings, qasync_loop
 
 QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
 QCoreApplication.setOrganizationName("3DArm-tests")
@@ -26,23 +26,12 @@ SIM_LOWER_M = 0.33
 
 @pytest.fixture(autouse=True)
 def temp_settings(tmp_path: Path) -> Iterator[Path]:
-    folder = tmp_path / "settings"
-    folder.mkdir()
-    QStandardPaths.setTestModeEnabled(True)
-    QSettings.setDefaultFormat(QSettings.Format.IniFormat)
-    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(folder))
-    QSettings().clear()
-    yield folder
-    QSettings().clear()
+    yield from isolated_settings(tmp_path / "settings")
 
 
 @pytest.fixture
 def loop(qapp: Any) -> Iterator[qasync.QEventLoop]:
-    lp = qasync.QEventLoop(qapp)
-    asyncio.set_event_loop(lp)
-    yield lp
-    lp.close()
-    asyncio.set_event_loop(None)
+    yield from qasync_loop(qapp)
 
 
 @pytest.fixture
@@ -83,11 +72,3 @@ def screens() -> Callable[[Any, str], Path]:
         return path
 
     return save
-
-
-async def wait_for(cond: Callable[[], Any], timeout_s: float, what: str) -> None:
-    t_end = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > t_end:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.02)

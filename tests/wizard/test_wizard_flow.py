@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tests.wizard.conftest import SIM_LOWER_M, SIM_UPPER_M, STILL_S, wait_for
+from tests.qt_support import wait_for
+from tests.wizard.conftest import SIM_LOWER_M, SIM_UPPER_M, STILL_S
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.ui.wizard import CalibrationWizard
 from threedarm_gui.ui.wizard.wizard import (
