@@ -129,3 +129,23 @@ def test_a_bad_input_restarts_tracking_with_a_message(qtbot: Any) -> None:
     assert w.isRunning() and not w.failed
     w.request_stop()
     assert w.wait(3000)
+
+
+def test_calibrated_carries_the_generation_of_its_tracker(qtbot: Any) -> None:
+    q = SampleQueue()
+    w = FusionWorker(q, FakeTracker)
+    got: list[tuple[Any, int]] = []
+    w.calibrated.connect(lambda cal, gen: got.append((cal, gen)))
+    w.start()
+    for i in range(20):
+        q.put(sample(i * 0.01))
+    qtbot.waitUntil(lambda: len(got) == 1, timeout=5000)
+    assert got[0][1] == 0
+    w.request_reset()  # a new tracker: its calibration is announced with the new number
+    assert w.generation == 1
+    for i in range(20, 40):
+        q.put(sample(i * 0.01))
+    qtbot.waitUntil(lambda: len(got) == 2, timeout=5000)
+    assert got[1][1] == 1
+    w.request_stop()
+    assert w.wait(3000)

@@ -26,6 +26,8 @@ STILL_S = 3.0  # a shorter still pose (simulated person and tracker alike) keeps
 def window(qtbot: Any, loop: qasync.QEventLoop, tmp_path: Path) -> Iterator[MainWindow]:
     w = MainWindow(sim_time_scale=TIME_SCALE, still_s=STILL_S)
     qtbot.addWidget(w)
+    # Timed flows start once the EKF kernel is compiled (cold numba cache: ~20 s here).
+    assert w.kernels_ready.wait(300), "the tracking kernels did not compile"
     w.set_sessions_folder(tmp_path / "sessions")
     yield w
     loop.run_until_complete(w.shutdown())
@@ -211,3 +213,24 @@ def test_moving_during_the_still_pose_restarts_tracking_and_says_why(
         await wait_for(lambda: window.live.worker.phase == "tracking", 30, "calibration")
 
     loop.run_until_complete(asyncio.wait_for(run(), 90))
+
+
+def test_a_replaced_trackers_late_calibration_does_not_override_the_applied_one(
+    window: MainWindow,
+) -> None:
+    """The tracker that ran during the wizard calibrates from its own still pose; its queued
+    signal can arrive after the wizard's calibration was applied (seen on a loaded CI
+    machine): the window must keep the applied one, as its tracker does."""
+    from threedarm_gui.core import quaternion as qt
+    from threedarm_gui.core.body_calibration import BodyCalibration
+
+    one = qt.IDENTITY
+    stale = BodyCalibration(one, one, one, 0.30, 0.35)
+    applied = BodyCalibration(one, one, one, 0.31, 0.36, method="swing")
+    old_generation = window.live.worker.generation
+    window.apply_calibration(applied, {"method": "swing", "checks": []})
+    window.live.worker.calibrated.emit(stale, old_generation)
+    assert window.calibration is applied and window.calibration_quality is not None
+    # One from the current tracker is taken (a tracker that calibrated itself).
+    window.live.worker.calibrated.emit(stale, window.live.worker.generation)
+    assert window.calibration is stale and window.calibration_quality is None

@@ -83,7 +83,9 @@ class FusionWorker(QThread):
     error = Signal(str)  # tracking stopped: shown in a message box
     notice = Signal(str)  # tracking restarted after bad input: shown in the status bar
     phase_changed = Signal(str)
-    calibrated = Signal(object)  # the tracker's BodyCalibration, once it has one
+    # The tracker's BodyCalibration once it has one, with the generation of the tracker
+    # (see ``generation``): a queued signal of a replaced tracker can arrive late.
+    calibrated = Signal(object, int)
 
     def __init__(
         self,
@@ -108,6 +110,8 @@ class FusionWorker(QThread):
         self._reset = threading.Event()
         self._phase = ""
         self._calibration_sent = False
+        self._generation = 0  # bumped by request_reset (GUI thread)
+        self._tracker_generation = 0  # the generation the running tracker was built for
         self.processed = 0
         self.failed = False
 
@@ -124,8 +128,15 @@ class FusionWorker(QThread):
         state; applied by the worker thread between batches."""
         self._pending_calibration = calibration
 
+    @property
+    def generation(self) -> int:
+        """How many resets were requested: a ``calibrated`` signal carrying an older number
+        comes from a tracker that was already replaced when it arrived."""
+        return self._generation
+
     def request_reset(self) -> None:
         """Start over with a new tracker (new connection, new calibration)."""
+        self._generation += 1
         self._reset.set()
 
     def request_stop(self) -> None:
@@ -133,6 +144,7 @@ class FusionWorker(QThread):
 
     def run(self) -> None:  # the thread body
         try:
+            self._tracker_generation = self._generation
             self._tracker = self._factory()
             while not self._stop.is_set():
                 if self._reset.is_set():
@@ -159,6 +171,10 @@ class FusionWorker(QThread):
 
     def _start_over(self) -> None:
         self._reset.clear()
+        # After clear, before the factory: request_reset sets the factory, then bumps the
+        # generation, then the flag, so the number read here never belongs to a newer
+        # factory than the one called (and a reset arriving now leaves the flag set).
+        self._tracker_generation = self._generation
         self._tracker = self._factory()
         self._phase = ""
         self._calibration_sent = False
@@ -193,4 +209,4 @@ class FusionWorker(QThread):
             self.phase_changed.emit(phase)
         if not self._calibration_sent and tracker.calibration is not None:
             self._calibration_sent = True
-            self.calibrated.emit(tracker.calibration)
+            self.calibrated.emit(tracker.calibration, self._tracker_generation)

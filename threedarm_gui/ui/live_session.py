@@ -7,6 +7,7 @@ the worker drains. Nothing here blocks or waits on the worker.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import Callable
 from pathlib import Path
@@ -162,4 +163,13 @@ class LiveSession(QObject):
         self.stop_recording()
         await self.disconnect_sources()
         self.worker.request_stop()
-        self.worker.wait(5000)  # it checks for stop between small batches: returns at once
+        # It checks for stop between small batches, so this is quick, except while numba
+        # compiles the kernel (first run after an install): then it waits for the compile,
+        # since a QThread destroyed while running aborts the process.
+        waited = 0.0
+        while not self.worker.wait(50):
+            await asyncio.sleep(0)
+            waited += 0.05
+            if waited > 120.0:
+                log.error("the fusion worker did not stop within 120 s")
+                break

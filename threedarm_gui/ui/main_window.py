@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import threading
 import time
 from collections.abc import Coroutine
 from pathlib import Path
@@ -95,6 +96,10 @@ class MainWindow(QMainWindow):
         self._painted_total = -1
         self._boxes: list[QMessageBox] = []
 
+        # The EKF kernel is compiled once after an install (about 20 s on a small laptop):
+        # start now, in the background, so the first still pose is not followed by a stall.
+        self.kernels_ready = threading.Event()
+        threading.Thread(target=self._warm_up_kernels, name="kernel-warmup", daemon=True).start()
         self.live = LiveSession(self._make_tracker_factory())
         self.live.error.connect(self.show_error)
         self.live.worker.notice.connect(self.show_notice)
@@ -459,8 +464,22 @@ class MainWindow(QMainWindow):
         self.sim_arm.act(movement)
         self.statusBar().showMessage(f"Simulated person: {movement}", 5000)
 
+    def _warm_up_kernels(self) -> None:  # runs in its own thread: no Qt calls here
+        from threedarm_gui.core.warmup import compile_tracking_kernels
+
+        try:
+            seconds = compile_tracking_kernels()
+            log.info("tracking kernels ready after %.1f s", seconds)
+        except Exception:  # the worker compiles on first use instead: slower, not broken
+            log.exception("compiling the tracking kernels ahead failed")
+        self.kernels_ready.set()
+
     def _on_phase(self, phase: str) -> None:
-        if phase == "tracking":
+        if phase == "tracking" and not self.kernels_ready.is_set():
+            self.statusBar().showMessage(
+                "Calibrated. Preparing the tracking filter (only after an installation)…"
+            )
+        elif phase == "tracking":
             self.statusBar().showMessage("Calibrated from the still pose: tracking.", 5000)
         elif phase == "still_pose":
             msg = "Still pose: keep the arm hanging down, palm to thigh…"
@@ -468,7 +487,11 @@ class MainWindow(QMainWindow):
                 msg = f"{self.notices[-1]} — {msg}"  # keep the reason in view
             self.statusBar().showMessage(msg)
 
-    def _on_calibrated(self, calibration: Any) -> None:
+    def _on_calibrated(self, calibration: Any, generation: int) -> None:
+        if generation != self.live.worker.generation:
+            # From a tracker replaced meanwhile (e.g. the still-pose calibration of the
+            # tracker that ran during the wizard, arriving after the wizard's was applied).
+            return
         if calibration is not self.calibration:
             self.calibration_quality = None  # the tracker's own still-pose calibration
         self.calibration = calibration
@@ -744,5 +767,7 @@ class MainWindow(QMainWindow):
             # Closing must not wait on the loop; the sources stop with the loop.
             self.run_task(src.stop())
         self.live.worker.request_stop()
-        self.live.worker.wait(2000)
+        if not self.live.worker.wait(2000):  # busy compiling the kernel (first run only)
+            log.info("waiting for the fusion worker to finish compiling")
+            self.live.worker.wait(120_000)  # destroyed while running would abort the app
         super().closeEvent(event)

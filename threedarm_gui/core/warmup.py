@@ -1,0 +1,53 @@
+"""Compile the tracking kernels before they are needed.
+
+The EKF is one numba kernel compiled on first use and cached on disk (``cache=True``). On a
+fresh install the first compile takes seconds; done by the first live tracker, it would
+freeze the live view right after the still pose. :func:`compile_tracking_kernels` runs the
+streaming path, a recalibration and the batch path once on a few seconds of synthetic
+still samples, so a caller can do it ahead (the app: in a background thread at start-up).
+Later calls only load from the cache, or find the kernels already compiled.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.pipeline import ArmTracker, TrackerConfig, process_session
+from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
+
+_RATE_HZ = 100.0
+_SECONDS = 3.0  # long enough for the tracker's rate estimate (2 s) and some tracking
+
+
+def _still_samples() -> list[ImuSample]:
+    """Both sensors hanging still in the aligned pose: +z up reads +g, a plausible field."""
+    out = []
+    for t in np.arange(0.0, _SECONDS, 1.0 / _RATE_HZ):
+        for sensor in (UPPER, LOWER):
+            out.append(
+                ImuSample(float(t), sensor, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), (20.0, 0.0, -40.0))
+            )
+    return out
+
+
+def compile_tracking_kernels() -> float:
+    """Run the live and batch EKF paths once (compiling or loading them); returns seconds."""
+    t0 = time.perf_counter()
+    one = qt.IDENTITY
+    calib = BodyCalibration(one, one, one, 0.30, 0.35)
+    samples = _still_samples()
+    for name in ("ekf", "ekf-unconstrained"):
+        tracker = ArmTracker(TrackerConfig(filter=name, calibration=calib))
+        for s in samples:
+            tracker.push(s)
+        tracker.update_calibration(calib)  # the mid-stream recalibration kernel
+        tracker.flush()
+    streams = {
+        k: SensorStream.from_samples([s for s in samples if s.sensor == k]) for k in (UPPER, LOWER)
+    }
+    process_session(streams, TrackerConfig(calibration=calib))
+    return time.perf_counter() - t0
