@@ -6,7 +6,8 @@ Prints per case and filter the elbow and wrist Euclidean error (cm) after the st
 mean over seeds of the per-run mean and std, and the max over seeds of the per-run max.
 Cases: the thesis tests (aligned sensors, default noise model incl. hard iron), free
 movement, elbow flexion + pronation, free movement with magnetic disturbances on both
-sensors, and a long free-movement session.
+sensors, free movement with a moving shoulder (the filters assume a fixed one), and a long
+free-movement session. ``--cases`` picks cases by name prefix (comma-separated).
 """
 
 from __future__ import annotations
@@ -48,6 +49,10 @@ def cases(quick: bool) -> list[tuple[str, SimConfig]]:
             SimConfig(movement=MovementSpec(kind="free"), duration_s=100.0, sensors=dist),
         ),
         (
+            "shoulder 2 cm",
+            SimConfig(movement=MovementSpec(kind="free"), duration_s=70.0, shoulder_rms_m=0.02),
+        ),
+        (
             f"free {long_s / 60:.0f} min",
             SimConfig(movement=MovementSpec(kind="free"), duration_s=long_s),
         ),
@@ -75,13 +80,17 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="shorter long-session case")
     ap.add_argument("--filters", default=",".join(FILTERS))
+    ap.add_argument("--cases", default="", help="only cases whose names start with these")
     args = ap.parse_args()
     filters = args.filters.split(",")
+    wanted = [c for c in args.cases.split(",") if c]
     t0 = time.perf_counter()
     print(f"elbow / wrist error in cm after the still pose; {args.seeds} seeds; aligned sensors")
     print(f"{'case':<16}{'filter':<19}{'elbow mean':>11}{'std':>7}{'max':>7}"
           f"{'wrist mean':>12}{'std':>7}{'max':>7}")  # fmt: skip
     for name, base in cases(args.quick):
+        if wanted and not any(name.startswith(w) for w in wanted):
+            continue
         for filt in filters:
             stats = []
             for seed in range(1, args.seeds + 1):

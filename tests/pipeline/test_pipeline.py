@@ -106,3 +106,18 @@ def test_empty_stream_is_refused() -> None:
     empty = SensorStream(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
     with pytest.raises(ValueError):
         process_session({"upper": empty, "lower": empty}, TrackerConfig())
+
+
+def test_shaking_without_turning_during_the_still_pose_is_named() -> None:
+    """A person swaying on the spot: the gyro sees nothing, the accelerometer does."""
+    res = simulate(
+        SimConfig(
+            movement=MovementSpec(kind="still", sway_deg=0.0),
+            duration_s=15.0,
+            seed=1,
+            shoulder_rms_m=0.03,
+            shoulder_from_s=0.0,
+        )
+    )
+    with pytest.raises(StillPoseError, match=r"moved .*acceleration spread"):
+        process_session(res.streams, TrackerConfig())

@@ -174,3 +174,45 @@ def test_segment_geometry_and_elbow_invariant() -> None:
         qt.from_axis_angle([0, 0, 1], np.radians(tr.pronation_deg)),
     )
     assert np.max(qt.angle_between(rel, expect)) < 1e-9
+
+
+@pytest.mark.parametrize("sensor", SENSORS)
+def test_a_moving_shoulder_adds_its_acceleration_and_nothing_else(sensor: str) -> None:
+    cfg = ideal_cfg(duration_s=20.0, shoulder_rms_m=0.03)
+    sim = ArmSimulator(cfg)
+    fixed = ArmSimulator(ideal_cfg(duration_s=20.0))
+    t = np.linspace(2.0, 19.0, 400)
+    h = 1e-3
+
+    def pos(tt: np.ndarray) -> np.ndarray:  # absolute: the shoulder plus the arm
+        tr = sim.truth_at(tt)
+        return sim.shoulder_position(tt) + (tr.elbow if sensor == "upper" else tr.wrist)
+
+    p_dd = (pos(t + h) - 2 * pos(t) + pos(t - h)) / h**2
+    q = sim.truth_at(t).sensor_gb(sensor)
+    expected = qt.rotate(qt.conjugate(q), p_dd - np.array([0.0, 0.0, -9.81]))
+    moving, still = sim.ideal(sensor, t), fixed.ideal(sensor, t)
+    assert np.max(np.abs(moving.acc - expected)) < 2e-3
+    # The shoulder really moves (about 3 cm rms per axis) and the sensors feel it …
+    s = sim.shoulder_position(np.linspace(0.0, 60.0, 6001))
+    assert 0.02 < float(np.sqrt(np.mean(s**2))) < 0.04
+    assert np.max(np.abs(moving.acc - still.acc)) > 0.1
+    # … while orientations, rates, field and the shoulder-relative truth stay the same.
+    np.testing.assert_allclose(moving.gyr, still.gyr, atol=1e-12)
+    np.testing.assert_allclose(moving.mag, still.mag, atol=1e-12)
+    np.testing.assert_allclose(sim.truth_at(t).wrist, fixed.truth_at(t).wrist, atol=1e-12)
+    np.testing.assert_allclose(fixed.shoulder_position(t), 0.0)
+
+
+def test_the_shoulder_fades_in_after_the_still_pose_smoothly() -> None:
+    cfg = ideal_cfg(duration_s=20.0, shoulder_rms_m=0.03)  # still pose of 1 s
+    sim = ArmSimulator(cfg)
+    assert sim.shoulder is not None
+    t = np.linspace(0.0, 1.0, 101)
+    np.testing.assert_allclose(sim.shoulder_position(t), 0.0, atol=1e-15)
+    # Across the ramp the exact acceleration is the position's second difference.
+    tt = np.linspace(0.5, 4.0, 300)
+    h = 1e-3
+    p = sim.shoulder_position
+    p_dd = (p(tt + h) - 2 * p(tt) + p(tt - h)) / h**2
+    np.testing.assert_allclose(sim.shoulder.acceleration(tt), p_dd, atol=1e-5)

@@ -60,10 +60,17 @@ def still_stats(stream: SensorStream, t0: float, t1: float, name: str) -> StillP
     g_std = float(np.sqrt(np.mean(np.sum((gyr - gyr.mean(axis=0)) ** 2, axis=1))))
     a_std = float(np.std(np.linalg.norm(acc, axis=1)))
     if g_std > STILL_GYRO_STD_RAD_S or a_std > STILL_ACC_STD_M_S2:
+        # Name the reading that moved: the gyro (turning) or the accelerometer (shaking).
+        if g_std > STILL_GYRO_STD_RAD_S:
+            what = (
+                f"gyro spread {math.degrees(g_std):.1f} °/s, limit "
+                f"{math.degrees(STILL_GYRO_STD_RAD_S):.1f} °/s"
+            )
+        else:
+            what = f"acceleration spread {a_std:.2f} m/s², limit {STILL_ACC_STD_M_S2:.2f} m/s²"
         raise StillPoseError(
             f"no still pose: the {name} sensor moved during the first {t1 - t0:.0f} s "
-            f"(gyro spread {math.degrees(g_std):.1f} °/s, limit "
-            f"{math.degrees(STILL_GYRO_STD_RAD_S):.1f} °/s); start with the arm hanging still"
+            f"({what}); start with the arm hanging still"
         )
     q = qt.average(triad_quaternion(acc, mag))
     m_mean = mag.mean(axis=0)

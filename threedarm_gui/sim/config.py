@@ -76,7 +76,10 @@ class SimConfig:
     the movement's natural length, 60 s for ``free``/``flexpron``); lengths in m;
     ``side``: ``right`` or ``left``; ``heading_deg``: compass direction the subject faces
     (deg clockwise from north); ``earth_field_enu_ut``: earth field in ENU, µT;
-    ``truth_rate_hz``: rate of the truth grid (None: ``rate_hz``).
+    ``truth_rate_hz``: rate of the truth grid (None: ``rate_hz``); ``shoulder_rms_m``: rms
+    translation (m, per GB axis) of a moving shoulder, 0.1–1 Hz (0: the fixed pivot of the
+    thesis; see ``sim.shoulder``), fading in from ``shoulder_from_s`` (None: the end of the
+    movement's still pose).
     """
 
     movement: MovementSpec = field(default_factory=MovementSpec)
@@ -92,6 +95,8 @@ class SimConfig:
     gravity_ms2: float = 9.81
     sensors: SensorModel = field(default_factory=SensorModel)
     truth_rate_hz: float | None = None
+    shoulder_rms_m: float = 0.0
+    shoulder_from_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
@@ -104,6 +109,8 @@ class SimConfig:
             raise ValueError("segment lengths must be positive")
         if self.truth_rate_hz is not None and not self.truth_rate_hz > 0:
             raise ValueError("truth_rate_hz must be positive")
+        if not (0.0 <= self.shoulder_rms_m <= 0.2):
+            raise ValueError("shoulder_rms_m must be within 0…0.2 m")
 
     @property
     def q_enu_gb(self) -> Quat:

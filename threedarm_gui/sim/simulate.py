@@ -7,7 +7,8 @@ same block generator, so they give exactly the same samples.
 Physics (exact, no finite differences), for a sensor with orientation R = R(q_GB_sensor)
 at point p (the elbow or the wrist):
 gyroscope = the sensor frame's body rate in sensor axes; accelerometer
-= Rᵀ (p̈ − g_GB) with g_GB = (0, 0, −g); magnetometer = R(q_ENU_sensor)ᵀ B_ENU.
+= Rᵀ (p̈ + s̈ − g_GB) with g_GB = (0, 0, −g) and s the shoulder's translation (zero unless
+``cfg.shoulder_rms_m``); magnetometer = R(q_ENU_sensor)ᵀ B_ENU.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from threedarm_gui.sim.sensor_model import (
     SensorChannel,
     seed_rng,
 )
+from threedarm_gui.sim.shoulder import SHOULDER_STREAM, ShoulderTranslation
 from threedarm_gui.sim.truth import TruthTrack
 
 Array = NDArray[np.float64]
@@ -113,6 +115,12 @@ class ArmSimulator:
         self._mount = {UPPER: np.asarray(cfg.mounting.upper), LOWER: np.asarray(cfg.mounting.lower)}
         self._b_enu = np.asarray(cfg.earth_field_enu_ut, dtype=np.float64)
         self._g_gb = np.array([0.0, 0.0, -cfg.gravity_ms2])
+        self.shoulder: ShoulderTranslation | None = None
+        if cfg.shoulder_rms_m > 0:
+            rng = seed_rng(cfg.seed, SHOULDER_STREAM)
+            start = cfg.shoulder_from_s
+            start = cfg.movement.still_s if start is None else start
+            self.shoulder = ShoulderTranslation.random(cfg.shoulder_rms_m, rng, start)
         self.channels = [
             SensorChannel(
                 name,
@@ -143,6 +151,8 @@ class ArmSimulator:
         """Noise-free readings of ``sensor`` at true times ``t`` (N,) s."""
         m = self.motion(t, with_lower=sensor != UPPER)
         seg, acc_gb = (m.upper, m.elbow_acc) if sensor == UPPER else (m.lower, m.wrist_acc)
+        if self.shoulder is not None:
+            acc_gb = acc_gb + self.shoulder.acceleration(t)
         mount = self._mount[sensor]
         q_gb_s = qt.multiply(seg.q, mount)
         gyr = rotate(qt.conjugate(mount), seg.omega)
@@ -150,6 +160,13 @@ class ArmSimulator:
         q_enu_s = qt.multiply(self._q_enu_gb, q_gb_s)
         mag = rotate(qt.conjugate(q_enu_s), self._b_enu)
         return IdealReadings(acc, gyr, mag, q_enu_s)
+
+    def shoulder_position(self, t: ArrayLike) -> Array:
+        """The shoulder's position (N, 3) m in GB at times ``t`` (N,) s (zero if fixed)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        if self.shoulder is None:
+            return np.zeros((len(tt), 3))
+        return self.shoulder.position(tt)
 
     def truth_at(self, t: ArrayLike) -> TruthTrack:
         """Exact truth at arbitrary times ``t`` (N,) s (not interpolated)."""
