@@ -84,6 +84,7 @@ def test_noise_none_gives_exact_readings(tmp_path: Path) -> None:
         (("--mounting", "1,0,0;1,0,0,0"), "4 numbers"),
         (("--packet-loss", "1.5"), "packet-loss"),
         (("--upper-length", "-1"), "upper-length"),
+        (("--shoulder-motion", "50"), "shoulder-motion"),
     ],
 )
 def test_bad_arguments_fail_with_one_line(
@@ -107,3 +108,16 @@ def test_read_truth_roundtrip_and_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"bad.truth.csv:3"):
         read_truth(bad)
     assert out.exists()
+
+
+def test_shoulder_motion_moves_the_accelerometers_after_the_still_pose(tmp_path: Path) -> None:
+    common = ("--movement", "free", "--duration", "20", "--still", "5", "--sway", "0")
+    fixed = read_session(run(tmp_path, *common, name="fixed"))
+    moving_path = run(tmp_path, *common, "--shoulder-motion", "2", name="moving")
+    moving = read_session(moving_path)
+    assert moving.meta["simulated"]["shoulder_rms_m"] == 0.02
+    a, b = fixed.streams["upper"], moving.streams["upper"]
+    still = a.t < 5.0
+    np.testing.assert_array_equal(a.acc[still], b.acc[still])  # the still pose stays still
+    assert np.max(np.abs(a.acc[~still] - b.acc[~still])) > 0.05
+    np.testing.assert_array_equal(a.gyr, b.gyr)

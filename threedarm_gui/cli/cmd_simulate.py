@@ -70,6 +70,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--still", type=float, default=10.0, help="initial still pose, s (default 10)")
     p.add_argument("--sway", type=float, default=0.2, help="physiological sway, deg rms")
     p.add_argument(
+        "--shoulder-motion",
+        type=float,
+        default=0.0,
+        help="the shoulder moves, cm rms per axis, 0.1-1 Hz, after the still pose (default 0)",
+    )
+    p.add_argument(
         "--truth-rate", type=float, default=None, help="truth rate, Hz (default: --rate)"
     )
     p.add_argument("--free-after", action="store_true", help="free movement after the script")
@@ -120,6 +126,8 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
             raise UserError(f"--{name.replace('_', '-')} must be positive, got {v}")
     if not 0.0 <= args.packet_loss < 1.0:
         raise UserError(f"--packet-loss must be in [0, 1), got {args.packet_loss}")
+    if not 0.0 <= args.shoulder_motion <= 20.0:
+        raise UserError(f"--shoulder-motion must be within 0…20 cm, got {args.shoulder_motion}")
     if args.duration is not None and not args.duration > 0:
         raise UserError(f"--duration must be positive, got {args.duration}")
     swing = SwingParams(
@@ -151,6 +159,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
             heading_deg=args.heading,
             sensors=sensors,
             truth_rate_hz=args.truth_rate,
+            shoulder_rms_m=args.shoulder_motion / 100.0,
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None
