@@ -13,7 +13,7 @@ import pytest
 
 from threedarm_gui.core.samples import ImuSample, SensorStream
 from threedarm_gui.core.swing_calibration import QualityCheck, QualityReport, calibrate_swing
-from threedarm_gui.devices.sim_scenarios import EXECUTIONS, SimulatedSubject
+from threedarm_gui.devices.sim_scenarios import EXECUTIONS, TOO_SLOW_S, SimulatedSubject
 from threedarm_gui.devices.simulated import SimSettings, SimulatedArm
 from threedarm_gui.ui.wizard.live_signals import ForearmIdentifier, SampleBuffer
 from threedarm_gui.ui.wizard.outcome import (
@@ -41,7 +41,8 @@ def _acted(execution: str, *, any_orientation: bool = True) -> tuple[SimulatedAr
     subject.hold_still()
     arm.pump(4.0)
     subject.swing()
-    arm.pump(4.0 + 1.0 + 3.0 + 2.0)
+    swing_s = TOO_SLOW_S if execution == "too_slow" else 3.0
+    arm.pump(4.0 + 1.0 + swing_s + 2.0)  # lead-in, swing, rest
     return arm, got
 
 
@@ -59,6 +60,8 @@ EXPECTED_FAILURE = {
     "out_of_plane": "swing_plane",
     "swapped": "sensors_order",
     "elbow_bent": "elbow_straight",
+    "too_fast": "swing_speed",
+    "too_slow": "phases",  # too slow to be found as a swing: the message says so
 }
 
 

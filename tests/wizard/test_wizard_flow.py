@@ -184,6 +184,9 @@ BAD = {
     "out_of_plane": ("swing_plane", "coronal plane"),
     "swapped": ("sensors_order", "swapped"),
     "elbow_bent": ("elbow_straight", "elbow was bent"),
+    "too_fast": ("swing_speed", "too fast"),
+    # Too slow for the live detector: the swing page's timeout asks the calibration why.
+    "too_slow": ("phases", "too slow"),
 }
 
 

@@ -12,7 +12,9 @@ tested:
 * ``out_of_plane``: the arm also sweeps 60° forward about the vertical while it rises, so
   it turns about a tilted axis (a cone, not a vertical plane);
 * ``swapped``: wears the sensor labelled upper on the forearm and vice versa;
-* ``elbow_bent``: bends the elbow 25° during the swing.
+* ``elbow_bent``: bends the elbow 25° during the swing;
+* ``too_fast``: whips the arm out and back in 0.7 s;
+* ``too_slow``: takes 30 s out and back (slower than the swing detection's thresholds).
 
 The subject keeps one mounting (aligned, or a random one for "any orientation") over all
 its movements: the sensors stay where they were strapped.
@@ -41,6 +43,8 @@ EXECUTIONS: dict[str, str] = {
     "out_of_plane": "Swing out of the plane",
     "swapped": "Sensors swapped (upper worn on the forearm)",
     "elbow_bent": "Elbow bent during the swing",
+    "too_fast": "Swing too fast",
+    "too_slow": "Swing too slow",
 }
 
 #: Still pose held "forever" (s): the person waits for the next instruction.
@@ -51,6 +55,8 @@ MOVED_SWAY_DEG = 2.0
 SMALL_AMPLITUDE_DEG = 20.0
 OUT_OF_PLANE_SWEEP_DEG = 60.0
 ELBOW_BENT_DEG = 25.0
+TOO_FAST_S = 0.7  # out and back
+TOO_SLOW_S = 30.0
 
 #: Keys of ``Scenario.params`` that this module's simulator factory consumes itself.
 _SWAP_KEY = "swap_sensors"
@@ -162,6 +168,10 @@ class SimulatedSubject:
             params[_SWEEP_KEY] = OUT_OF_PLANE_SWEEP_DEG
         elif self.execution == "elbow_bent":
             params["elbow_bent_deg"] = ELBOW_BENT_DEG
+        elif self.execution == "too_fast":
+            params["duration_s"] = TOO_FAST_S
+        elif self.execution == "too_slow":
+            params["duration_s"] = TOO_SLOW_S
         self.arm.act("swing", still_s=SWING_LEAD_IN_S, still_after_s=HOLD_S, **params)
 
     def move_forearm(self) -> None:

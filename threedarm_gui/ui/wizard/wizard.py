@@ -419,11 +419,16 @@ class CalibrationWizard(QWizard):
                 )
             return False
         if last - self._swing_t0 > SWING_TIMEOUT_S:
-            self.outcome = swing_failed_outcome(
-                "No complete swing was seen: swing the straight arm out to the side up to "
-                "shoulder height and back down, then let it hang still."
+            # No swing seen live: let the calibration say why from what was recorded (too
+            # slow, too small, no movement), or find the swing the live detector missed.
+            t0 = tracker.phases_times.get("t_still_start", self.t_still_start)
+            self._future = self._executor.submit(
+                swing_outcome,
+                self.buffer.streams(t0, last),
+                upper_length_m=self.upper_length_m,
+                lower_length_m=self.lower_length_m,
+                side=self.side,
             )
-            return True
         return False
 
     # -- result --------------------------------------------------------------------------------
