@@ -234,3 +234,14 @@ def test_a_replaced_trackers_late_calibration_does_not_override_the_applied_one(
     # One from the current tracker is taken (a tracker that calibrated itself).
     window.live.worker.calibrated.emit(stale, window.live.worker.generation)
     assert window.calibration is stale and window.calibration_quality is None
+
+
+def test_tracking_before_the_kernels_are_compiled_says_it_is_preparing(
+    window: MainWindow,
+) -> None:
+    window.kernels_ready.clear()  # as on a first start, while the compile still runs
+    window._on_phase("tracking")
+    assert "Preparing the tracking filter" in window.statusBar().currentMessage()
+    window.kernels_ready.set()
+    window._on_phase("tracking")
+    assert window.statusBar().currentMessage().startswith("Calibrated from the still pose")
