@@ -240,3 +240,27 @@ def test_length_checks_are_not_listed_after_a_sensor_swap() -> None:
     assert [c.name for c in shown_checks(swapped)] == ["swing_amplitude", "sensors_order"]
     fine = QualityReport([check("sensors_order", True), *lengths])
     assert len(shown_checks(fine)) == 3
+
+
+def test_slow_rise_watch_follows_gravity_and_marks_the_way_back_down() -> None:
+    from threedarm_gui.ui.wizard.live_signals import SlowRiseWatch
+
+    buf = SampleBuffer()
+    for i in range(200):  # 2 s hanging still, then the arm at 60° for the last 0.3 s
+        a = math.radians(60.0) if i >= 170 else 0.0
+        acc = (9.81 * math.sin(a), 0.0, 9.81 * math.cos(a))
+        buf.push(ImuSample(i / 100.0, "upper", acc, (0.0, 0.0, 0.0), (20.0, 0.0, -40.0)))
+    hanging = np.array([0.0, 0.0, 9.81])
+    assert buf.recent_mean_acc("lower", 1.0) is None  # no forearm samples
+    watch = SlowRiseWatch()
+    watch.start(hanging)
+    recent = buf.recent_mean_acc("upper", 0.25)
+    assert recent is not None
+    watch.update(1.99, recent)
+    assert abs(watch.angle_deg - 60.0) < 1e-6 and watch.rose and watch.t_down is None
+    watch.update(3.0, np.array([0.0, 9.81 * math.sin(0.1), 9.81 * math.cos(0.1)]))
+    assert watch.t_down == 3.0 and watch.peak_deg == pytest.approx(60.0)
+    watch.start(hanging)  # a new swing starts from zero
+    assert not watch.rose and watch.t_down is None
+    watch.update(4.0, np.array([0.0, 9.81 * math.sin(0.3), 9.81 * math.cos(0.3)]))
+    assert not watch.rose and watch.t_down is None  # 17°: not risen, so never "down again"

@@ -400,3 +400,40 @@ def test_left_arm_good_execution(window: Any, loop: Any, store: Any, screens: Sh
         await accept_and_track(window, wiz)
 
     run(loop, window, go())
+
+
+def test_a_swing_too_slow_is_told_live_and_reported_once_the_arm_is_down(
+    window: Any, loop: Any, store: Any, screens: Shot
+) -> None:
+    from threedarm_gui.devices.sim_scenarios import SWING_LEAD_IN_S, TOO_SLOW_S
+    from threedarm_gui.ui.wizard.wizard import SWING_TIMEOUT_S
+
+    window.show()
+    wiz = CalibrationWizard(window, store=store, seed=1)
+    texts: list[str] = []
+
+    async def go() -> None:
+        await to_subject_page(wiz, "too_slow")
+        fill_subject(wiz, "any", None)
+        wiz.next()
+        await wait_for(lambda: wiz.currentId() == SWING_PAGE, 40, "the swing page")
+        t_swing = wiz.buffer.last_t()
+
+        def status() -> bool:
+            texts.append(wiz.swing_page.status.text())
+            return "Swing faster" in texts[-1]
+
+        await wait_for(status, 40, "the live 'swing faster' hint")
+        wiz.swing_page.tick()
+        screens(wiz, "4_swing_too_slow")
+        await wait_for(lambda: wiz.currentId() == RESULT_PAGE, 60, "the result page")
+        waited = wiz.buffer.last_t() - t_swing
+        # Reported once the arm is back down, not after the page's timeout.
+        assert waited < SWING_TIMEOUT_S, waited
+        assert waited > SWING_LEAD_IN_S + 0.5 * TOO_SLOW_S
+        out = wiz.outcome
+        assert out is not None and not out.ok
+        assert out.first_failure is not None and out.first_failure.name == "phases"
+        assert "too slow" in out.advice and "too slow" in wiz.result_page.advice.text()
+
+    run(loop, window, go())

@@ -1,5 +1,6 @@
 """What the wizard computes from the live samples (no Qt): a bounded sample buffer, each
-sensor's motion level, and the "move the forearm sensor" identification.
+sensor's motion level, the "move the forearm sensor" identification, and how far the arm
+rose during a swing too slow for the live swing detector.
 
 All of it is fed on the event-loop thread by the live session's listener and must stay
 cheap per sample (a few float operations).
@@ -10,6 +11,8 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
 
@@ -39,12 +42,65 @@ class SampleBuffer:
         q = self._samples[UPPER]
         return q[-1].t if q else -math.inf
 
+    def recent_mean_acc(self, sensor: str, seconds: float) -> np.ndarray | None:
+        """Mean specific force (3,) m/s² of ``sensor`` over its last ``seconds`` s, or None."""
+        q = self._samples[sensor]
+        if not q:
+            return None
+        t_from = q[-1].t - seconds
+        acc = []
+        for x in reversed(q):
+            if x.t < t_from:
+                break
+            acc.append(x.acc)
+        return np.mean(np.asarray(acc, dtype=np.float64), axis=0)
+
     def streams(self, t0: float = -math.inf, t1: float = math.inf) -> dict[str, SensorStream]:
         """Samples with ``t0 ≤ t ≤ t1`` (s) as one ``SensorStream`` per sensor."""
         return {
             s: SensorStream.from_samples([x for x in q if t0 <= x.t <= t1])
             for s, q in self._samples.items()
         }
+
+
+class SlowRiseWatch:
+    """How far the upper arm has risen (deg) from its hanging pose, from gravity alone.
+
+    The live swing detector needs the swing to turn fast enough; a swing done too slowly
+    looks to it like a restless still pose. This watch compares the upper sensor's gravity
+    direction with the one it had when the swing was asked for, so the wizard can say
+    "faster" while it happens and compute the calibration (whose report then says it was
+    too slow) as soon as the arm is back down.
+    """
+
+    def __init__(self, risen_deg: float = 30.0, down_deg: float = 10.0) -> None:
+        self.risen_deg = risen_deg
+        self.down_deg = down_deg
+        self._ref: np.ndarray | None = None
+        self.angle_deg = 0.0
+        self.peak_deg = 0.0
+        self.t_down: float | None = None  # when the arm came back down after rising
+
+    def start(self, hanging_acc: np.ndarray | None) -> None:
+        """The reference: the mean specific force (3,) m/s² while hanging."""
+        self._ref = None if hanging_acc is None else hanging_acc / np.linalg.norm(hanging_acc)
+        self.angle_deg = self.peak_deg = 0.0
+        self.t_down = None
+
+    def update(self, t: float, acc: np.ndarray | None) -> None:
+        """``acc``: the recent mean specific force (3,) m/s² at time ``t`` s."""
+        if self._ref is None or acc is None:
+            return
+        c = float(np.clip(acc @ self._ref / np.linalg.norm(acc), -1.0, 1.0))
+        self.angle_deg = math.degrees(math.acos(c))
+        self.peak_deg = max(self.peak_deg, self.angle_deg)
+        if self.t_down is None and self.rose and self.angle_deg < self.down_deg:
+            self.t_down = t
+
+    @property
+    def rose(self) -> bool:
+        """The arm went at least ``risen_deg`` out."""
+        return self.peak_deg >= self.risen_deg
 
 
 class MotionMeter:

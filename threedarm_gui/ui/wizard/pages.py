@@ -528,10 +528,18 @@ class SwingPage(_Page):
             return
         st = tracker.status
         swinging = st.phase in (SWINGING, DONE)
-        self.gauge.set_values(st.arm_angle_deg if swinging else 0.0, st.peak_angle_deg,
-                              st.plane_deviation_deg if swinging else 0.0)  # fmt: skip
-        self.figure.live_angle_deg = st.arm_angle_deg if st.phase == SWINGING else None
-        if st.phase == STILL and st.still_elapsed_s < w.still_s:
+        slow = st.phase != SWINGING and w.slow_rise.angle_deg > 20.0  # too slow to detect
+        if slow:  # the arm's angle from gravity alone (no plane without the swing's axis)
+            self.gauge.set_values(w.slow_rise.angle_deg, w.slow_rise.peak_deg, 0.0)
+            self.figure.live_angle_deg = w.slow_rise.angle_deg
+        else:
+            self.gauge.set_values(st.arm_angle_deg if swinging else 0.0, st.peak_angle_deg,
+                                  st.plane_deviation_deg if swinging else 0.0)  # fmt: skip
+            self.figure.live_angle_deg = st.arm_angle_deg if st.phase == SWINGING else None
+        if slow:
+            text = (f"Swing faster: out to the side and back down in about two to four "
+                    f"seconds (arm at {w.slow_rise.angle_deg:.0f}°).")  # fmt: skip
+        elif st.phase == STILL and st.still_elapsed_s < w.still_s:
             text = (f"Hold still again before swinging: "
                     f"{w.still_s - st.still_elapsed_s:.0f} s…")  # fmt: skip
         elif st.phase == STILL:

@@ -23,11 +23,16 @@ from typing import Any
 from PySide6.QtCore import QStandardPaths, QTimer
 from PySide6.QtWidgets import QWidget, QWizard
 
-from threedarm_gui.core.samples import ImuSample, SensorStream
+from threedarm_gui.core.samples import UPPER, ImuSample, SensorStream
 from threedarm_gui.core.swing_calibration import PhaseParams, SwingPhaseTracker
 from threedarm_gui.core.swing_calibration.phases import DONE, MOVED, STILL, SWINGING
 from threedarm_gui.devices.sim_scenarios import SimulatedSubject
-from threedarm_gui.ui.wizard.live_signals import ForearmIdentifier, MotionMeter, SampleBuffer
+from threedarm_gui.ui.wizard.live_signals import (
+    ForearmIdentifier,
+    MotionMeter,
+    SampleBuffer,
+    SlowRiseWatch,
+)
 from threedarm_gui.ui.wizard.outcome import (
     Outcome,
     aligned_outcome,
@@ -112,6 +117,7 @@ class CalibrationWizard(QWizard):
         self.t_still_start = math.nan
         self._skip_swing = False
         self._swing_t0 = 0.0
+        self.slow_rise = SlowRiseWatch()
         self._future: Future[Outcome] | None = None
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="calibration")
         self.outcome: Outcome | None = None
@@ -387,6 +393,7 @@ class CalibrationWizard(QWizard):
     def start_swing(self) -> None:
         self._future = None
         self._swing_t0 = self.buffer.last_t()
+        self.slow_rise.start(self.buffer.recent_mean_acc(UPPER, 1.0))
         self._act("swing")
 
     def swing_tick(self) -> bool:
@@ -418,10 +425,19 @@ class CalibrationWizard(QWizard):
                     side=self.side,
                 )
             return False
-        if last - self._swing_t0 > SWING_TIMEOUT_S:
-            # No swing seen live: let the calibration say why from what was recorded (too
-            # slow, too small, no movement), or find the swing the live detector missed.
-            t0 = tracker.phases_times.get("t_still_start", self.t_still_start)
+        if st.phase != SWINGING:
+            self.slow_rise.update(last, self.buffer.recent_mean_acc(UPPER, 0.3))
+        slow_and_down = (
+            self.slow_rise.t_down is not None and last >= self.slow_rise.t_down + REST_AFTER_SWING_S
+        )
+        if slow_and_down or last - self._swing_t0 > SWING_TIMEOUT_S:
+            # No swing seen live (it rose too slowly and is down again, or nothing came in
+            # time): let the calibration say why from what was recorded (too slow, too
+            # small, no movement), or find the swing the live detector missed. From the
+            # accepted still pose: the live tracker restarted its own on the slow motion.
+            t0 = self.t_still_start
+            if math.isnan(t0):
+                t0 = tracker.phases_times.get("t_still_start", self._swing_t0)
             self._future = self._executor.submit(
                 swing_outcome,
                 self.buffer.streams(t0, last),
