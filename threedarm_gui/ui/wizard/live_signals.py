@@ -53,7 +53,8 @@ class SampleBuffer:
             if x.t < t_from:
                 break
             acc.append(x.acc)
-        return np.mean(np.asarray(acc, dtype=np.float64), axis=0)
+        mean: np.ndarray = np.asarray(acc, dtype=np.float64).mean(axis=0)
+        return mean
 
     def streams(self, t0: float = -math.inf, t1: float = math.inf) -> dict[str, SensorStream]:
         """Samples with ``t0 ≤ t ≤ t1`` (s) as one ``SensorStream`` per sensor."""
