@@ -16,6 +16,16 @@ Grab = Callable[[Any, Path], np.ndarray]
 Mask = Callable[[np.ndarray], np.ndarray]
 
 
+
+def _shown_view(qtbot: Any, width: int, height: int) -> ArmView:
+    """A right-arm view of ``width`` × ``height`` px, shown and exposed."""
+    view = ArmView(side="right")
+    qtbot.addWidget(view)
+    view.resize(width, height)
+    view.show()
+    qtbot.waitExposed(view)
+    return view
+
 def test_torso_and_fading_helpers() -> None:
     right, left = torso_outline("right"), torso_outline("left")
     assert right.shape[1] == 3 and len(right) % 2 == 0
@@ -27,11 +37,7 @@ def test_torso_and_fading_helpers() -> None:
 def test_front_view_shows_the_arm_where_it_is(
     gl_ok: None, qtbot: Any, screens_dir: Path, grab_rgb: Grab, arm_mask: Mask
 ) -> None:
-    view = ArmView(side="right")
-    qtbot.addWidget(view)
-    view.resize(640, 480)
-    view.show()
-    qtbot.waitExposed(view)
+    view = _shown_view(qtbot, 640, 480)
     # Arm abducted to the subject's right (+y): from the front, +y is on the viewer's left.
     view.set_pose(np.array([0.0, 0.30, 0.0]), np.array([0.0, 0.65, 0.0]))
     view.set_preset("front")
@@ -61,11 +67,7 @@ def test_front_view_shows_the_arm_where_it_is(
 def test_side_and_top_presets_render(
     gl_ok: None, qtbot: Any, screens_dir: Path, grab_rgb: Grab, arm_mask: Mask
 ) -> None:
-    view = ArmView(side="right")
-    qtbot.addWidget(view)
-    view.resize(400, 300)
-    view.show()
-    qtbot.waitExposed(view)
+    view = _shown_view(qtbot, 400, 300)
     # Arm flexed forward (towards −x, the subject's front).
     view.set_pose(np.array([-0.30, 0.0, 0.0]), np.array([-0.65, 0.0, 0.0]))
     t = np.linspace(0, 1, 30)[:, None]
@@ -84,11 +86,7 @@ def test_side_and_top_presets_render(
 def test_left_arm_view_mirrors_the_torso(
     gl_ok: None, qtbot: Any, screens_dir: Path, grab_rgb: Grab, arm_mask: Mask
 ) -> None:
-    view = ArmView(side="right")
-    qtbot.addWidget(view)
-    view.resize(400, 300)
-    view.show()
-    qtbot.waitExposed(view)
+    view = _shown_view(qtbot, 400, 300)
     view.set_side("left")
     # Left arm abducted to the subject's left (−y): from the front, on the viewer's right.
     view.set_pose(np.array([0.0, -0.30, 0.0]), np.array([0.0, -0.65, 0.0]))
