@@ -16,7 +16,6 @@ Grab = Callable[[Any, Path], np.ndarray]
 Mask = Callable[[np.ndarray], np.ndarray]
 
 
-
 def _shown_view(qtbot: Any, width: int, height: int) -> ArmView:
     """A right-arm view of ``width`` × ``height`` px, shown and exposed."""
     view = ArmView(side="right")
@@ -25,6 +24,7 @@ def _shown_view(qtbot: Any, width: int, height: int) -> ArmView:
     view.show()
     qtbot.waitExposed(view)
     return view
+
 
 def test_torso_and_fading_helpers() -> None:
     right, left = torso_outline("right"), torso_outline("left")
