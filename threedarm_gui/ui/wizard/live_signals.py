@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
+from threedarm_gui.core.swing_calibration.signals import angle_between_vectors_deg
 
 SENSORS = (UPPER, LOWER)
 
@@ -84,7 +85,7 @@ class SlowRiseWatch:
 
     def start(self, hanging_acc: np.ndarray | None) -> None:
         """The reference: the mean specific force (3,) m/s² while hanging."""
-        self._ref = None if hanging_acc is None else hanging_acc / np.linalg.norm(hanging_acc)
+        self._ref = hanging_acc
         self.angle_deg = self.peak_deg = 0.0
         self.t_down = None
 
@@ -92,8 +93,7 @@ class SlowRiseWatch:
         """``acc``: the recent mean specific force (3,) m/s² at time ``t`` s."""
         if self._ref is None or acc is None:
             return
-        c = float(np.clip(acc @ self._ref / np.linalg.norm(acc), -1.0, 1.0))
-        self.angle_deg = math.degrees(math.acos(c))
+        self.angle_deg = float(angle_between_vectors_deg(acc, self._ref))
         self.peak_deg = max(self.peak_deg, self.angle_deg)
         if self.t_down is None and self.rose and self.angle_deg < self.down_deg:
             self.t_down = t
