@@ -67,7 +67,7 @@ def window(qtbot: Any, loop: Any, tmp_path: Path) -> Iterator[Any]:
     w = MainWindow(sim_time_scale=3.0, still_s=3.0)
     qtbot.addWidget(w)
     # Timed flows start once the EKF kernel is compiled (cold numba cache: ~20 s here).
-    assert w.kernels_ready.wait(300), "the tracking kernels did not compile"
+    assert w.kernels.wait(300), "the tracking kernels did not compile"
     w.set_sessions_folder(tmp_path / "sessions")
     yield w
     loop.run_until_complete(w.shutdown())

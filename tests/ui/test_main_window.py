@@ -27,7 +27,7 @@ def window(qtbot: Any, loop: qasync.QEventLoop, tmp_path: Path) -> Iterator[Main
     w = MainWindow(sim_time_scale=TIME_SCALE, still_s=STILL_S)
     qtbot.addWidget(w)
     # Timed flows start once the EKF kernel is compiled (cold numba cache: ~20 s here).
-    assert w.kernels_ready.wait(300), "the tracking kernels did not compile"
+    assert w.kernels.wait(300), "the tracking kernels did not compile"
     w.set_sessions_folder(tmp_path / "sessions")
     yield w
     loop.run_until_complete(w.shutdown())
@@ -239,9 +239,15 @@ def test_a_replaced_trackers_late_calibration_does_not_override_the_applied_one(
 def test_tracking_before_the_kernels_are_compiled_says_it_is_preparing(
     window: MainWindow,
 ) -> None:
-    window.kernels_ready.clear()  # as on a first start, while the compile still runs
+    class Compiling:  # as on a first start, while the child process still compiles
+        ready = False
+
+        def is_ready(self) -> bool:
+            return self.ready
+
+    window.kernels = Compiling()  # type: ignore[assignment]
     window._on_phase("tracking")
     assert "Preparing the tracking filter" in window.statusBar().currentMessage()
-    window.kernels_ready.set()
+    window.kernels.ready = True  # type: ignore[attr-defined]
     window._on_phase("tracking")
     assert window.statusBar().currentMessage().startswith("Calibrated from the still pose")

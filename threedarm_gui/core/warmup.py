@@ -4,7 +4,8 @@ The EKF is one numba kernel compiled on first use and cached on disk (``cache=Tr
 fresh install the first compile takes seconds; done by the first live tracker, it would
 freeze the live view right after the still pose. :func:`compile_tracking_kernels` runs the
 streaming path, a recalibration and the batch path once on a few seconds of synthetic
-still samples, so a caller can do it ahead (the app: in a background thread at start-up).
+still samples, so a caller can do it ahead (the app runs this module in a child process at
+start-up, which fills the on-disk cache).
 Later calls only load from the cache, or find the kernels already compiled.
 """
 
@@ -51,3 +52,7 @@ def compile_tracking_kernels() -> float:
     }
     process_session(streams, TrackerConfig(calibration=calib))
     return time.perf_counter() - t0
+
+
+if __name__ == "__main__":  # ``python -m threedarm_gui.core.warmup``: fill the cache, say how long
+    print(f"tracking kernels ready after {compile_tracking_kernels():.1f} s")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import threading
 import time
 from collections.abc import Coroutine
 from pathlib import Path
@@ -41,6 +40,7 @@ from threedarm_gui.devices.base import DeviceInfo, DeviceStatus, Discovery
 from threedarm_gui.devices.simulated import SimulatedArm, SimulatedDiscovery
 from threedarm_gui.ui.arm_view import ArmWindow
 from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement, wants_refinement
+from threedarm_gui.ui.kernel_warmup import shared_warmup
 from threedarm_gui.ui.live_session import LiveSession, pipeline_tracker_factory
 from threedarm_gui.ui.plots import PlotsPanel
 from threedarm_gui.ui.recorder import RecordingMeta
@@ -97,9 +97,8 @@ class MainWindow(QMainWindow):
         self._boxes: list[QMessageBox] = []
 
         # The EKF kernel is compiled once after an install (about 20 s on a small laptop):
-        # start now, in the background, so the first still pose is not followed by a stall.
-        self.kernels_ready = threading.Event()
-        threading.Thread(target=self._warm_up_kernels, name="kernel-warmup", daemon=True).start()
+        # start now, in a child process, so the first still pose is not followed by a stall.
+        self.kernels = shared_warmup()
         self.live = LiveSession(self._make_tracker_factory())
         self.live.error.connect(self.show_error)
         self.live.worker.notice.connect(self.show_notice)
@@ -464,18 +463,8 @@ class MainWindow(QMainWindow):
         self.sim_arm.act(movement)
         self.statusBar().showMessage(f"Simulated person: {movement}", 5000)
 
-    def _warm_up_kernels(self) -> None:  # runs in its own thread: no Qt calls here
-        from threedarm_gui.core.warmup import compile_tracking_kernels
-
-        try:
-            seconds = compile_tracking_kernels()
-            log.info("tracking kernels ready after %.1f s", seconds)
-        except Exception:  # the worker compiles on first use instead: slower, not broken
-            log.exception("compiling the tracking kernels ahead failed")
-        self.kernels_ready.set()
-
     def _on_phase(self, phase: str) -> None:
-        if phase == "tracking" and not self.kernels_ready.is_set():
+        if phase == "tracking" and not self.kernels.is_ready():
             self.statusBar().showMessage(
                 "Calibrated. Preparing the tracking filter (only after an installation)…"
             )
