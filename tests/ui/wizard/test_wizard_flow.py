@@ -250,6 +250,8 @@ def test_identification_finds_swapped_sensors_and_exchanges_them(
         await to_subject_page(wiz, "swapped")
         wiz.back()
         page = wiz.sensors_page
+        # A person clicks once the button is enabled (the page's tick enables it).
+        await wait_for(page.identify_button.isEnabled, 10, "the identify button enabled")
         page.identify_button.click()
         assert wiz.session.identifier is not None
         await wait_for(lambda: wiz.session.identifier is None, 30, "the identification")
@@ -269,6 +271,7 @@ def test_identification_finds_swapped_sensors_and_exchanges_them(
         # A second identification now finds them the right way round.
         while wiz.currentId() != SENSORS_PAGE:
             wiz.back()
+        await wait_for(page.identify_button.isEnabled, 10, "the identify button enabled")
         page.identify_button.click()
         await wait_for(lambda: wiz.session.identifier is None, 30, "the identification")
         assert "✔" in wiz.session.identification_text
