@@ -161,6 +161,12 @@ class ArmEkfParams:
     #: acceleration averages out as its velocity change over the window, so a fast movement
     #: cannot fake the vertical as a single sample's reading does.
     reacquire_window_s: float = 0.3
+    #: After the fix the segment counts as re-acquiring until its orientation variance is
+    #: back within this factor of its value before the coast (4: the filter's own σ within
+    #: 2×), for at most ``settle_max_s``: the restarted estimate still carries the fix's
+    #: error and the other segment the error it gathered without the elbow constraint.
+    settle_variance_ratio: float = 4.0
+    settle_max_s: float = 5.0
 
     def vector(self, rate_hz: float) -> Array:
         """The flat parameter vector the kernel reads."""
@@ -200,6 +206,8 @@ class ArmEkfParams:
         v[Param.RESTART_SIGMA] = self.restart_sigma_rad
         v[Param.HI_PRIOR] = self.hard_iron_prior_uT
         v[Param.REACQ_WINDOW_S] = self.reacquire_window_s
+        v[Param.SETTLE_RATIO] = self.settle_variance_ratio
+        v[Param.SETTLE_MAX_S] = self.settle_max_s
         return v
 
 
@@ -572,6 +580,7 @@ def _initialise(
         aux[Aux.PREV_OK + k] = 1.0
         aux[Aux.SINCE_GYRO + k] = 0.0
         aux[Aux.SINCE_COAST + k] = math.inf
+        aux[Aux.SINCE_FIX + k] = -1.0  # not settling
     aux[Aux.INIT] = 1.0
 
 
@@ -901,6 +910,27 @@ def _reacquire(
         for j in range(4):
             p[o + i, o + j] = v * ((1.0 if i == j else 0.0) - z[i] * z[j])
     aux[Aux.HEADING_LOST + k] = 0.0
+    aux[Aux.SINCE_FIX + k] = 0.0
+
+
+@_inline
+def _settling(p: Array, aux: Array, params: Array, k: int, dt: float) -> bool:
+    """Whether segment ``k`` (with a sample this step) is still settling after a heading
+    fix (:class:`ArmEkfParams` ``settle_variance_ratio``); while it is not, its orientation
+    variance is remembered as the level to come back to after the next coast."""
+    o = _seg(k)
+    var = p[o, o] + p[o + 1, o + 1] + p[o + 2, o + 2] + p[o + 3, o + 3]
+    since = aux[Aux.SINCE_FIX + k]
+    if since >= 0.0:
+        since += dt
+        if since < params[Param.SETTLE_MAX_S] and var > (
+            params[Param.SETTLE_RATIO] * aux[Aux.SETTLE_REF + k]
+        ):
+            aux[Aux.SINCE_FIX + k] = since
+            return True
+        aux[Aux.SINCE_FIX + k] = -1.0
+    aux[Aux.SETTLE_REF + k] = var
+    return False
 
 
 @_inline
@@ -1001,7 +1031,7 @@ def ekf_step(
         else:
             aux[Aux.SINCE_COAST + k] += dt
             aux[Aux.COAST_LEN + k] = 0.0
-            if _heading_lost(aux, params, k):
+            if _heading_lost(aux, params, k) or _settling(p, aux, params, k, dt):
                 flags |= STEP_REACQ_U << k
     aux[Aux.FLAGS] = float(flags)
 

@@ -73,6 +73,8 @@ class Param(Blocks):
     RESTART_SIGMA = 1  # rad, uncertainty of a segment restarted from a magnetometer fix
     HI_PRIOR = 1  # µT, hard iron assumed before the sphere fit knows it
     REACQ_WINDOW_S = 1  # s, shortest averaging window of a heading fix after a coast
+    SETTLE_RATIO = 1  # settled once the orientation variance is back within this × before
+    SETTLE_MAX_S = 1  # s, longest a segment is marked settling after its fix
 
 
 N_PARAMS = total(Param)
@@ -130,6 +132,10 @@ class Aux(Blocks):
     ACQ_V0 = 6  # the sensor's velocity from its segment's rotation at the start, m/s
     ACQ_VE0 = 3  # the elbow's velocity (m/s, GB) at the forearm's start; NaN: not known
     ACQ_T = 2  # s integrated (0: not started)
+    # Settling after the fix: the orientation variance (trace of the segment's block of P)
+    # of the last normal step, and the time since the fix (negative: not settling).
+    SETTLE_REF = 2
+    SINCE_FIX = 2
     FLAGS = 1  # the last step's STEP_* flags
 
 
@@ -150,7 +156,7 @@ class Work(Blocks):
 #: Bits of ``aux[Aux.FLAGS]`` after a step (and of ``ekf_run``'s flags output).
 STEP_COAST_U = 1  # upper sensor missing or bad: its segment coasted
 STEP_COAST_L = 2  # forearm sensor missing or bad
-STEP_REACQ_U = 4  # the upper segment coasted and has no magnetometer fix yet
+STEP_REACQ_U = 4  # the upper segment coasted and has no magnetometer fix yet, or is settling
 STEP_REACQ_L = 8
 STEP_GAP = 16  # the step before this sample spanned a gap (both segments coasted)
 STEP_NOT_INIT = 32  # no valid sample of both sensors yet: the state is the start pose

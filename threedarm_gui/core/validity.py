@@ -5,7 +5,10 @@ States, most severe first (a sample gets the first that applies):
 * ``outlier`` — a bad sample (see ``core.screening``) was skipped at this sample;
 * ``coasting`` — a sensor is missing (a gap, or no valid sample of both sensors yet): the
   segment is carried on by prediction alone and its error grows;
-* ``reacquiring`` — after coasting, the segment's heading waits for a magnetometer fix;
+* ``reacquiring`` — after coasting, the segment's heading waits for a magnetometer fix, and
+  then the filter settles (``ArmEkfParams.settle_variance_ratio``: the restarted estimate
+  still carries the fix's error, the other segment what it gathered without the elbow
+  constraint);
 * ``calibration_doubtful`` — tracking is normal but the calibration failed a check;
 * ``ok``.
 

@@ -9,6 +9,7 @@ import pytest
 from threedarm_gui.core import ekf_layout as lay
 from threedarm_gui.core.pipeline import ArmTracker, ProcessResult, TrackerConfig, process_session
 from threedarm_gui.core.samples import SensorStream
+from threedarm_gui.core.validity import Validity, sample_validity
 from threedarm_gui.sim import MovementSpec, SimConfig, merge_samples, simulate
 
 
@@ -172,3 +173,15 @@ def test_after_a_five_second_gap_the_error_is_back_within_twice_the_no_gap_error
     )
     no_gap = wrist_err_cm(session, baseline, 32.0, 45.0)
     assert wrist_err_cm(session, out, 32.0, 45.0) < 2.0 * no_gap, no_gap
+    # The samples after the gap count as re-acquiring until the filter has settled, then
+    # as ok; the ok ones are within 2x of the session without the gap (before the settling
+    # mark, 'ok' came 0.3 s after the gap with errors up to 90x for another 1-2 s).
+    v = sample_validity(out.step_flags, out.outlier)
+    after = out.t >= 30.0
+    assert v[after & (v != Validity.COASTING)][0] == Validity.REACQUIRING
+    t_ok = float(out.t[after & (v == Validity.OK)][0])
+    assert t_ok < 30.0 + 3.0, t_ok
+    ok_after = after & (v == Validity.OK)
+    truth = session.truth.at(out.t[ok_after])
+    err = np.linalg.norm(out.wrist[ok_after] - truth.wrist, axis=1).mean() * 100
+    assert err < 2.0 * wrist_err_cm(session, baseline, t_ok, 45.0), (err, t_ok)
