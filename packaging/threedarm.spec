@@ -35,43 +35,38 @@ excludes = [
 ]
 
 
-def analysis(script):
-    return Analysis(  # noqa: F821
-        [str(script)],
-        pathex=[str(ROOT)],
-        hiddenimports=hidden,
-        datas=datas,
-        excludes=excludes,
-        noarchive=False,
+# One analysis for both programs (the dependency analysis is most of the build time); the
+# launcher picks the program from the executable's name.
+a = Analysis(  # noqa: F821
+    [str(ROOT / "packaging" / "launch.py")],
+    pathex=[str(ROOT)],
+    hiddenimports=hidden,
+    datas=datas,
+    excludes=excludes,
+    noarchive=False,
+    # The package as source files, not only bytecode in the archive: numba caches a compiled
+    # kernel only where it finds the function's source file, so with them the app compiles
+    # its kernels on its first start and loads them from the cache afterwards.
+    module_collection_mode={"threedarm_gui": "py"},
+)
+pyz = PYZ(a.pure)  # noqa: F821
+
+
+def executable(name):
+    return EXE(  # noqa: F821
+        pyz,
+        a.scripts,
+        [],
+        exclude_binaries=True,
+        name=name,
+        console=True,  # keeps --demo's output and exit status visible; no console window on Linux
     )
 
 
-gui = analysis(ROOT / "packaging" / "launch_gui.py")
-cli = analysis(ROOT / "packaging" / "launch_cli.py")
-MERGE((gui, "threedarm-gui", "threedarm-gui"), (cli, "threedarm", "threedarm"))  # noqa: F821
-
-gui_exe = EXE(  # noqa: F821
-    PYZ(gui.pure),  # noqa: F821
-    gui.scripts,
-    [],
-    exclude_binaries=True,
-    name="threedarm-gui",
-    console=True,  # keeps --demo's output and exit status visible; no console window on Linux
-)
-cli_exe = EXE(  # noqa: F821
-    PYZ(cli.pure),  # noqa: F821
-    cli.scripts,
-    [],
-    exclude_binaries=True,
-    name="threedarm",
-    console=True,
-)
 COLLECT(  # noqa: F821
-    gui_exe,
-    gui.binaries,
-    gui.datas,
-    cli_exe,
-    cli.binaries,
-    cli.datas,
+    executable("threedarm-gui"),
+    executable("threedarm"),
+    a.binaries,
+    a.datas,
     name="threedarm",
 )

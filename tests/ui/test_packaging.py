@@ -52,6 +52,10 @@ def test_pyinstaller_build_runs_the_headless_demo(tmp_path: Path) -> None:
     meta = json.loads(csv.with_suffix(".json").read_text())
     assert meta["complete"] is True and meta["calibration"]["method"] == "aligned"
     assert meta["subject_code"] == "DEMO"
+    # The compiled kernels were cached (the package ships its sources, which numba's cache
+    # needs), so later starts load them instead of compiling again.
+    cached = list((tmp_path / "dist").rglob("*.nbi")) + list((tmp_path / "home").rglob("*.nbi"))
+    assert any("arm_ekf" in p.name for p in cached), cached
     cli = subprocess.run(
         [str(app.parent / "threedarm"), "--version"], capture_output=True, text=True, check=False
     )
