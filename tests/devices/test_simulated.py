@@ -167,3 +167,79 @@ def test_changing_the_time_scale_keeps_the_session_clock_continuous() -> None:
     assert arm.now_s() == pytest.approx(7.0)
     with pytest.raises(ValueError):
         arm.time_scale = 0.0
+
+
+def test_the_simulator_is_ready_with_the_arm_so_the_first_samples_arrive_on_time() -> None:
+    """Building the simulator and computing its first samples take ~2 s the first time
+    (imports, compiled kernels): done on start or on the first sample, they delayed the
+    first samples (a recorder's file then lagged its clock by that much, which a kill lost).
+    """
+    now = [100.0]
+    built: list[Scenario] = []
+
+    class SlowFirstSamples(CountingSim):
+        first = True
+
+        def advance(self, t_end_s: float) -> list[ImuSample]:
+            if self.first:
+                now[0] += 1.0  # the clock moves on while kernels load
+                self.first = False
+            return super().advance(t_end_s)
+
+    def slow_factory(s: SimSettings, sc: Scenario) -> CountingSim:
+        now[0] += 1.0  # the clock moves on while the simulator is built
+        built.append(sc)
+        return SlowFirstSamples(s, sc)
+
+    arm = SimulatedArm(
+        SimSettings(rate_hz=100.0),
+        clock=lambda: now[0],
+        autorun=False,
+        simulator_factory=slow_factory,
+    )
+    assert len(built) == 1, "the simulator exists once the arm does"
+    t_start = now[0]
+    lag_s: list[float] = []  # caller's time since start() at delivery − the sample's time
+
+    async def start() -> None:
+        for src in arm.sources.values():
+            await src.connect()
+            await src.start(lambda smp: lag_s.append(now[0] - t_start - smp.t))
+
+    asyncio.run(start())
+    for k in range(1, 11):
+        now[0] = t_start + 0.1 * k
+        arm.pump()
+    assert len(built) == 1, "starting does not build another"
+    assert len(lag_s) == 2 * 101  # t = 0.0 … 1.0 s of both sensors
+    assert max(lag_s) <= 0.1 + 1e-9, "every sample arrives within one pump of its time"
+
+
+def test_a_factory_or_movement_set_before_streaming_drives_the_first_samples() -> None:
+    """Before any sample the simulator is rebuilt from t = 0: the factory installed (or the
+    movement acted) after creating the arm is the one that streams first."""
+    made: list[tuple[str, str]] = []
+
+    def factory(tag: str) -> object:
+        def build(s: SimSettings, sc: Scenario) -> CountingSim:
+            made.append((tag, sc.movement))
+            return CountingSim(s, sc)
+
+        return build
+
+    arm = SimulatedArm(
+        SimSettings(rate_hz=100.0),
+        autorun=False,
+        simulator_factory=factory("default"),  # type: ignore[arg-type]
+    )
+    arm.simulator_factory = factory("installed")  # type: ignore[assignment]
+    arm.act("swing")
+    got: dict[str, list[ImuSample]] = {}
+    asyncio.run(_connect(arm, got))
+    arm.pump(1.0)
+    assert made == [("default", "free"), ("installed", "free"), ("installed", "swing")]
+    assert got["upper"][0].t == 0.0
+    arm.simulator_factory = factory("later")  # type: ignore[assignment]
+    assert made[-1][0] == "installed", "once streaming, a new factory waits for the next act"
+    arm.act("still")
+    assert made[-1] == ("later", "still")

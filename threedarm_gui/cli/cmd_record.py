@@ -284,9 +284,6 @@ def _open_simulated(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str,
     """(device infos, sources, session clock) of the simulated person's two sensors."""
     import time
 
-    # The simulator imported now, before the session clock starts: imported on the first
-    # sample it delayed the samples by ~1 s, which a kill then lost.
-    import threedarm_gui.sim  # noqa: F401
     from threedarm_gui.devices.simulated import Scenario, SimSettings, SimulatedArm
 
     if args.rate is not None and not 1.0 <= args.rate <= 2000.0:

@@ -12,6 +12,11 @@ wizard asks for "still", "swing" with deliberate mistakes, then "free" movement)
 simulator is started whose clock is offset to the current session time. Every movement of
 the simulator begins with the arm hanging down, so the arm returns to the calibration pose
 when a new scenario starts.
+
+The simulator is built when the arm is created (and at each ``act``), not when a source
+starts or on the first sample: importing its package and loading the compiled kernels of its
+first readings take ~2 s the first time in a process. Done on start, they delayed the first
+samples, so a recorder's file lagged its own clock by that much.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import asyncio
 import contextlib
 import dataclasses
 import logging
+import math
 import time
 from collections import deque
 from collections.abc import Callable
@@ -92,7 +98,8 @@ def default_simulator_factory(settings: SimSettings, scenario: Scenario) -> Simu
     ``MovementSpec`` fields (``still_s``, ``sway_deg``, ``free_after``, ``free_speed``) to
     the movement, anything else (``mounting``, ``sensors``, ``heading_deg``…) to ``SimConfig``.
     """
-    from threedarm_gui import sim  # lazy: the app starts even if the simulator fails to import
+    # Imported here, not with this module: the app starts even if the simulator fails to import.
+    from threedarm_gui import sim
 
     swing_keys = {f.name for f in dataclasses.fields(sim.SwingParams)}
     spec_keys = {f.name for f in dataclasses.fields(sim.MovementSpec)} - {"kind", "swing"}
@@ -115,6 +122,7 @@ def default_simulator_factory(settings: SimSettings, scenario: Scenario) -> Simu
 class SimulatedArm:
     """One simulated person with an upper and a lower sensor, streamed on the session clock.
 
+    The simulator of ``scenario`` is built here (see the module docstring).
     ``time_scale``: session seconds per wall-clock second; ``clock``: wall clock in s
     (``time.monotonic``); ``autorun``: when False no task runs and ``pump(t)`` must be
     called to advance the session clock (tests).
@@ -140,10 +148,10 @@ class SimulatedArm:
         self._autorun = autorun
         self._factory = simulator_factory
         self._scenario = scenario or Scenario()
-        self._sim: Simulator | None = None
         self._offset_s = 0.0  # session time at which the current simulator's t = 0
         self._t0_wall: float | None = None
         self._t_session = 0.0  # session time up to which samples were produced
+        self._sim = self._new_simulator()
         self._task: asyncio.Task[None] | None = None
         self._error: BaseException | None = None
         self.sources: dict[str, SimulatedSource] = {
@@ -167,12 +175,15 @@ class SimulatedArm:
     @property
     def simulator_factory(self) -> SimulatorFactory:
         """Builds the simulator of each scenario (the calibration wizard installs one that
-        also acts out swapped sensors and an out-of-plane swing); used from the next act."""
+        also acts out swapped sensors and an out-of-plane swing); used from the next act,
+        or at once while no sample has been produced yet."""
         return self._factory
 
     @simulator_factory.setter
     def simulator_factory(self, factory: SimulatorFactory) -> None:
         self._factory = factory
+        if not self._advanced:
+            self._sim = self._new_simulator()
 
     # -- scenario -----------------------------------------------------------------------
     @property
@@ -189,18 +200,28 @@ class SimulatedArm:
         if movement not in MOVEMENTS:
             raise ValueError(f"unknown movement {movement!r}; known: {', '.join(MOVEMENTS)}")
         self._scenario = Scenario(movement, dict(params))
-        if self._sim is not None:
-            # Start the new scenario one sample period after the last delivered sample.
-            self._offset_s = self._t_session + 1.0 / self.settings.rate_hz
-            self._sim = self._factory(self.settings, self._scenario)
+        self._sim = self._new_simulator()
         log.info("simulated person now does %r %s", movement, params)
 
     # -- streaming ----------------------------------------------------------------------
-    def _ensure_sim(self) -> Simulator:
-        if self._sim is None:
-            self._sim = self._factory(self.settings, self._scenario)
+    @property
+    def _advanced(self) -> bool:
+        """True once the simulator has been advanced (``pump`` never moves time back)."""
+        return self._t_session > 0.0
+
+    def _new_simulator(self) -> Simulator:
+        """The simulator of the current scenario, ready to stream; sets the session time of
+        its t = 0."""
+        if self._advanced:
+            # Start the new scenario one sample period after the last delivered sample.
+            self._offset_s = self._t_session + 1.0 / self.settings.rate_hz
+        else:
             self._offset_s = 0.0
-        return self._sim
+        sim = self._factory(self.settings, self._scenario)
+        # No sample is due before t = 0, but asking makes ``ArmSimulator`` compute its first
+        # block of samples, loading the compiled kernels its readings go through.
+        sim.advance(-math.inf)
+        return sim
 
     def now_s(self) -> float:
         """Current session time from the wall clock (s)."""
@@ -214,8 +235,7 @@ class SimulatedArm:
         target = self.now_s() if t_session_s is None else t_session_s
         if target <= self._t_session:
             return 0
-        sim = self._ensure_sim()
-        samples = sim.advance(target - self._offset_s)
+        samples = self._sim.advance(target - self._offset_s)
         self._t_session = target
         offset = self._offset_s  # a sink may call act() meanwhile: that offset is the next's
         for s in samples:
@@ -227,7 +247,6 @@ class SimulatedArm:
         return len(samples)
 
     def _source_started(self) -> None:
-        self._ensure_sim()
         if self._t0_wall is None:
             self._t0_wall = self._clock() - self._t_session / self._time_scale
         if self._autorun and self._task is None:
