@@ -73,6 +73,8 @@ from threedarm_gui.core.swing_calibration.elbow_refinement import (
     ElbowAxisLimits,
     ElbowAxisRefiner,
     ElbowAxisReport,
+    ElbowCheckAdvice,
+    elbow_axis_checks,
     nearest_pose_rest,
     turn_heading,
 )
@@ -86,7 +88,7 @@ from threedarm_gui.core.swing_calibration.joint_axis import (
     unit,
 )
 from threedarm_gui.core.swing_calibration.phases import PhaseParams, integrate_gyro
-from threedarm_gui.core.swing_calibration.quality import QualityCheck, at_least, at_most
+from threedarm_gui.core.swing_calibration.quality import QualityCheck, at_most
 from threedarm_gui.core.swing_calibration.signals import (
     SENSORS,
     CalibrationError,
@@ -119,6 +121,19 @@ class AlignedHeadingLimits(ElbowAxisLimits):
     #: benchmark's) the fit still found up to 1.4° — a bias of the hinge model, larger than
     #: its own standard errors (0.1–0.8°) — and applying it made the wrist worse.
     min_correction_deg: float = 1.5
+
+
+#: The aligned mounting's advice: its headings come from how the sensors are strapped on.
+ALIGNED_ADVICE = ElbowCheckAdvice(
+    flexion_range="Not enough elbow motion to refine the headings (the elbow moved over "
+    "{range_deg:.0f}°): {move}.",
+    axis_precision="The elbow motion does not pin the elbow axis down well enough "
+    "(±{std_deg:.1f}°): {move}.",
+    axis_tilt="The elbow axis found is tilted {tilt_deg:.0f}° from across the upper arm: check "
+    "that the upper sensor is strapped aligned with the arm.",
+    heading_correction="The elbow axis is {correction_deg:.0f}° from the upper sensor's y axis: "
+    "strap it aligned with the arm.",
+)
 
 
 @dataclass(frozen=True)
@@ -384,51 +399,22 @@ def refine_aligned_on_grid(
     report.axis_tilt_deg = tilt
     report.relative_heading_deg = math.degrees(fit.phi_rad)
     report.relative_std_deg = math.degrees(math.sqrt(max(float(fit.cov[4, 4]), 0.0)))
-    rng = fit.flexion_range_deg
-    add(
-        at_least(
-            "elbow_flexion_range", rng, lim.min_flexion_range_deg, "deg",
-            f"Not enough elbow motion to refine the headings (the elbow moved over {rng:.0f}°):"
-            f" {MOVE_ELBOW}.",
-        )
+    relative_precision = at_most(
+        "relative_heading_precision", report.relative_std_deg, lim.max_relative_std_deg, "deg",
+        f"The forearm sensor's heading is not pinned down (±{report.relative_std_deg:.1f}°):"
+        f" {MOVE_ELBOW} with the arm raised in different directions.",
     )  # fmt: skip
-    add(
-        at_most(
-            "elbow_axis_precision", report.heading_std_deg, lim.max_heading_std_deg, "deg",
-            f"The elbow motion does not pin the elbow axis down well enough "
-            f"(±{report.heading_std_deg:.1f}°): {MOVE_ELBOW}.",
-        )
-    )  # fmt: skip
-    add(
-        at_most(
-            "relative_heading_precision", report.relative_std_deg, lim.max_relative_std_deg,
-            "deg",
-            f"The forearm sensor's heading is not pinned down (±{report.relative_std_deg:.1f}°):"
-            f" {MOVE_ELBOW} with the arm raised in different directions.",
-        )
-    )  # fmt: skip
-    add(
-        at_most(
-            "elbow_axis_residual", fit.relative_residual, lim.max_relative_residual, "",
-            f"The movement does not fit an elbow (residual {100 * fit.relative_residual:.0f}% "
-            "of the signal): strap the sensors firmly and move the elbow again.",
-        )
-    )  # fmt: skip
-    add(
-        at_most(
-            "elbow_axis_tilt", tilt, lim.max_axis_tilt_deg, "deg",
-            f"The elbow axis found is tilted {tilt:.0f}° from across the upper arm: check that "
-            "the upper sensor is strapped aligned with the arm.",
-        )
-    )  # fmt: skip
-    add(
-        at_most(
-            "heading_correction", abs(report.heading_correction_deg),
-            lim.max_heading_correction_deg, "deg",
-            f"The elbow axis is {abs(report.heading_correction_deg):.0f}° from the upper "
-            "sensor's y axis: strap it aligned with the arm.",
-        )
-    )  # fmt: skip
+    for check in elbow_axis_checks(
+        lim,
+        ALIGNED_ADVICE,
+        flexion_range_deg=fit.flexion_range_deg,
+        heading_std_deg=report.heading_std_deg,
+        relative_residual=fit.relative_residual,
+        axis_tilt_deg=tilt,
+        heading_correction_deg=report.heading_correction_deg,
+        more_precision=[relative_precision],
+    ):
+        add(check)
     add(
         at_most(
             "relative_heading", abs(report.relative_heading_deg),

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,6 +67,87 @@ class ElbowAxisLimits:
     max_relative_residual: float = 0.25
     max_axis_tilt_deg: float = 20.0  # flexion axis off the horizontal at the pose
     max_heading_correction_deg: float = 45.0
+
+
+@dataclass(frozen=True)
+class ElbowCheckAdvice:
+    """What to tell the user when a check of the elbow-axis fit fails, as ``str.format``
+    templates with ``{range_deg}`` the flexion range, ``{std_deg}`` the heading's standard
+    error, ``{residual_pct}`` the fit's residual (% of the signal), ``{tilt_deg}`` the
+    axis's tilt, ``{correction_deg}`` the heading correction's size and ``{move}``
+    :data:`MOVE_ELBOW`. A refinement has its own where the cause differs (a swing out of
+    the side plane, a sensor strapped turned on the arm)."""
+
+    flexion_range: str
+    axis_precision: str
+    axis_tilt: str
+    heading_correction: str
+    axis_residual: str = (
+        "The movement does not fit an elbow (residual {residual_pct:.0f}% of the signal): "
+        "strap the sensors firmly and move the elbow again."
+    )
+
+
+#: The swing calibration's advice: its heading comes from the swing plane.
+SWING_ADVICE = ElbowCheckAdvice(
+    flexion_range="Not enough elbow motion to refine the heading (the elbow moved over "
+    "{range_deg:.0f}°): {move}.",
+    axis_precision="The elbow motion does not pin the elbow axis down well enough "
+    "(±{std_deg:.1f}°): {move}, keeping the shoulder still.",
+    axis_tilt="The elbow axis found is tilted {tilt_deg:.0f}° from across the upper arm: check "
+    "that the upper sensor has not slipped, then calibrate again.",
+    heading_correction="The elbow says the swing was {correction_deg:.0f}° away from the side "
+    "plane: swing straight out to the side, in line with your shoulders, and calibrate again.",
+)
+
+
+def elbow_axis_checks(
+    lim: ElbowAxisLimits,
+    advice: ElbowCheckAdvice,
+    *,
+    flexion_range_deg: float,
+    heading_std_deg: float,
+    relative_residual: float,
+    axis_tilt_deg: float,
+    heading_correction_deg: float,
+    more_precision: Sequence[QualityCheck] = (),
+) -> list[QualityCheck]:
+    """The checks of an elbow-axis fit that both refinements make, in order: the flexion
+    range (deg), the heading's standard error (deg), then ``more_precision`` (checks of
+    other fitted quantities' precision), the fit's relative residual, the axis's tilt from
+    the horizontal (deg) and the size of the heading correction (deg)."""
+    corr = abs(heading_correction_deg)
+    values = {
+        "range_deg": flexion_range_deg,
+        "std_deg": heading_std_deg,
+        "residual_pct": 100 * relative_residual,
+        "tilt_deg": axis_tilt_deg,
+        "correction_deg": corr,
+        "move": MOVE_ELBOW,
+    }
+    return [
+        at_least(
+            "elbow_flexion_range", flexion_range_deg, lim.min_flexion_range_deg, "deg",
+            advice.flexion_range.format(**values),
+        ),
+        at_most(
+            "elbow_axis_precision", heading_std_deg, lim.max_heading_std_deg, "deg",
+            advice.axis_precision.format(**values),
+        ),
+        *more_precision,
+        at_most(
+            "elbow_axis_residual", relative_residual, lim.max_relative_residual, "",
+            advice.axis_residual.format(**values),
+        ),
+        at_most(
+            "elbow_axis_tilt", axis_tilt_deg, lim.max_axis_tilt_deg, "deg",
+            advice.axis_tilt.format(**values),
+        ),
+        at_most(
+            "heading_correction", corr, lim.max_heading_correction_deg, "deg",
+            advice.heading_correction.format(**values),
+        ),
+    ]  # fmt: skip
 
 
 @dataclass
@@ -230,58 +312,16 @@ def refine_on_grid(
     report.heading_correction_deg = math.degrees(delta)
     report.heading_std_deg = math.degrees(std)
     report.axis_tilt_deg = tilt
-    rng = fit.flexion_range_deg
-    add(
-        at_least(
-            "elbow_flexion_range",
-            rng,
-            lim.min_flexion_range_deg,
-            "deg",
-            f"Not enough elbow motion to refine the heading (the elbow moved over {rng:.0f}°): "
-            f"{MOVE_ELBOW}.",
-        )
-    )
-    add(
-        at_most(
-            "elbow_axis_precision",
-            report.heading_std_deg,
-            lim.max_heading_std_deg,
-            "deg",
-            f"The elbow motion does not pin the elbow axis down well enough "
-            f"(±{report.heading_std_deg:.1f}°): {MOVE_ELBOW}, keeping the shoulder still.",
-        )
-    )
-    add(
-        at_most(
-            "elbow_axis_residual",
-            fit.relative_residual,
-            lim.max_relative_residual,
-            "",
-            f"The movement does not fit an elbow (residual {100 * fit.relative_residual:.0f}% "
-            "of the signal): strap the sensors firmly and move the elbow again.",
-        )
-    )
-    add(
-        at_most(
-            "elbow_axis_tilt",
-            tilt,
-            lim.max_axis_tilt_deg,
-            "deg",
-            f"The elbow axis found is tilted {tilt:.0f}° from across the upper arm: check that "
-            "the upper sensor has not slipped, then calibrate again.",
-        )
-    )
-    corr = abs(report.heading_correction_deg)
-    add(
-        at_most(
-            "heading_correction",
-            corr,
-            lim.max_heading_correction_deg,
-            "deg",
-            f"The elbow says the swing was {corr:.0f}° away from the side plane: swing straight "
-            "out to the side, in line with your shoulders, and calibrate again.",
-        )
-    )
+    for check in elbow_axis_checks(
+        lim,
+        SWING_ADVICE,
+        flexion_range_deg=fit.flexion_range_deg,
+        heading_std_deg=report.heading_std_deg,
+        relative_residual=fit.relative_residual,
+        axis_tilt_deg=tilt,
+        heading_correction_deg=report.heading_correction_deg,
+    ):
+        add(check)
     if not report.checks.ok:
         return calibration, report
     return turn_heading(calibration, delta), report
