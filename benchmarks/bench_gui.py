@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import os
 import statistics
 import sys
 import time
@@ -25,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def percentile(xs: list[float], p: float) -> float:
@@ -81,51 +81,27 @@ def main() -> int:
     ap.add_argument("--repaint-hz", type=float, default=40.0)
     args = ap.parse_args()
 
-    display = None
-    if not os.environ.get("DISPLAY"):
-        from pyvirtualdisplay import Display
-
-        display = Display(visible=False, size=(1280, 800), color_depth=24)
-        display.start()
-    os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
     import psutil
-    import qasync
-    from PySide6.QtCore import QCoreApplication, QEvent, QSettings, QStandardPaths
+    from headless_app import leave, open_app, run
 
-    from threedarm_gui.ui.app import make_application
-
-    app = make_application(["bench_gui"])
-    QStandardPaths.setTestModeEnabled(True)  # keep the user's settings and folders untouched
-    QSettings.setDefaultFormat(QSettings.Format.IniFormat)
-    QSettings().clear()
-    from threedarm_gui.ui.main_window import MainWindow
-
-    loop = qasync.QEventLoop(app)
-    asyncio.set_event_loop(loop)
-    window = MainWindow(repaint_hz=args.repaint_hz)
-    window.resize(1280, 800)
-    window.show()
+    headless = open_app("bench_gui", repaint_hz=args.repaint_hz)
+    window = headless.window
     proc = psutil.Process()
-    with loop:
 
-        async def run() -> tuple[dict[str, float], list[tuple[float, float]], dict[str, float]]:
-            await window.connect_simulated("free")
-            while window.live.worker.phase != "tracking":
-                await asyncio.sleep(0.1)
-            live = await measure(window, proc, args.seconds)
-            window.sim_arm.time_scale = args.time_scale  # the session clock speeds up
-            mem = await accelerated(window, proc, args.accel_minutes)
-            fast = await measure(window, proc, 5.0)
-            await window.shutdown()
-            return live, mem, fast
+    async def measure_all() -> tuple[
+        dict[str, float], list[tuple[float, float]], dict[str, float], str
+    ]:
+        await window.connect_simulated("free")
+        while window.live.worker.phase != "tracking":
+            await asyncio.sleep(0.1)
+        live = await measure(window, proc, args.seconds)
+        window.sim_arm.time_scale = args.time_scale  # the session clock speeds up
+        mem = await accelerated(window, proc, args.accel_minutes)
+        fast = await measure(window, proc, 5.0)
+        await window.shutdown()
+        return live, mem, fast, f"{window.width()}×{window.height()}"
 
-        live, mem, fast = loop.run_until_complete(run())
-        geo = f"{window.width()}×{window.height()}"
-        # Delete the window (and its GL window and context) now, while the application
-        # exists: left to the interpreter's exit, it went after the QApplication (exit 139).
-        window.close()
-        window.deleteLater()
-        QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    live, mem, fast, geo = run(headless, measure_all)
     print(f"## GUI benchmark: 2 simulated sensors × 100 Hz, window {geo}, Xvfb + llvmpipe\n")
     print("| measure | real time | target |")
     print("|---|---|---|")
@@ -151,13 +127,7 @@ def main() -> int:
         f"max {max(rss):.0f} MB; at {args.time_scale:g}×: {fast['fps']:.1f} frames/s, "
         f"CPU {fast['cpu_pct']:.0f} %"
     )
-    sys.stdout.flush()
-    if display is not None:
-        # Qt would notice its X server going away during its own teardown and abort; all
-        # output is written, so leave without that teardown.
-        display.stop()
-        os._exit(0)
-    return 0
+    return leave(headless)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def row(name: str, x_s: np.ndarray, target: str = "") -> str:
@@ -45,46 +46,21 @@ def main() -> int:
     args = ap.parse_args()
     load_before = os.getloadavg()[0]
 
-    display = None
-    if args.offscreen:
-        os.environ["QT_QPA_PLATFORM"] = "offscreen"
-    else:
-        if not os.environ.get("DISPLAY"):
-            from pyvirtualdisplay import Display
-
-            display = Display(visible=False, size=(1280, 800), color_depth=24)
-            display.start()
-        os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
-    import qasync
-    from PySide6.QtCore import QSettings, QStandardPaths
+    from headless_app import leave, open_app, run
 
     from tests.ui.lsl_app_run import LslRun, run_app_stream
-    from threedarm_gui.ui.app import make_application
 
-    app = make_application(["bench_lsl"])
-    QStandardPaths.setTestModeEnabled(True)  # keep the user's settings and folders untouched
-    QSettings.setDefaultFormat(QSettings.Format.IniFormat)
-    QSettings().clear()
-    from threedarm_gui.ui.main_window import MainWindow
+    headless = open_app("bench_lsl", offscreen=args.offscreen, still_s=args.still)
+    window = headless.window
 
-    loop = qasync.QEventLoop(app)
-    asyncio.set_event_loop(loop)
-    window = MainWindow(still_s=args.still)
-    window.resize(1280, 800)
-    if not args.offscreen:
-        window.show()  # offscreen has no GL: the tests' way, nothing shown
-    with loop:
+    async def stream() -> LslRun:
+        while not window.kernels.is_ready():
+            await asyncio.sleep(0.2)
+        out = await run_app_stream(window, args.seconds)
+        await window.shutdown()
+        return out
 
-        async def run() -> LslRun:
-            while not window.kernels.is_ready():
-                await asyncio.sleep(0.2)
-            out = await run_app_stream(window, args.seconds)
-            await window.shutdown()
-            return out
-
-        res = loop.run_until_complete(run())
-    window.close()
-    window.deleteLater()
+    res = run(headless, stream)
 
     mode = "offscreen (no GL)" if args.offscreen else "window shown, GL under Xvfb"
     print(f"## LSL benchmark: 2 simulated sensors × 100 Hz in real time, {mode}, "
@@ -103,11 +79,7 @@ def main() -> int:
           f"in order {100.0 * res.in_order:.2f} %, "
           f"|timestamp − sample time| p50 {np.median(err):.2f} ms, max {err.max():.2f} ms; "
           f"display queue dropped {res.extra['dropped_by_display_queue']}")  # fmt: skip
-    sys.stdout.flush()
-    if display is not None:
-        display.stop()
-        os._exit(0)  # Qt would abort noticing its X server gone during teardown
-    return 0
+    return leave(headless)
 
 
 if __name__ == "__main__":
