@@ -23,6 +23,20 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[Any]) -> 
         report.longrepr = f"skipped in CI, where it must run: {reason}"
 
 
+def pytest_collection_finish(session: pytest.Session) -> None:
+    # The packaging test's PyInstaller build runs beside the rest of the suite.
+    if any(item.get_closest_marker("packaging") for item in session.items):
+        from tests import packaging_build
+
+        packaging_build.start()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    from tests import packaging_build
+
+    packaging_build.stop()
+
+
 @pytest.fixture(scope="session")
 def reps_session(tmp_path_factory: pytest.TempPathFactory) -> Any:
     """``s.csv`` + sidecar: a simulated session with known repetitions in two marked tasks

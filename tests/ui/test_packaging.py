@@ -1,38 +1,31 @@
-"""Build the one-folder app with PyInstaller and start it headless (slow: minutes)."""
+"""Build the one-folder app with PyInstaller and start it headless (slow: minutes; the build
+runs in the background from the start of the session, see ``tests/packaging_build.py``)."""
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from tests import packaging_build
 from threedarm_gui.storage import read_session
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.slow
 @pytest.mark.packaging
 @pytest.mark.timeout(1800)
 def test_pyinstaller_build_runs_the_headless_demo(tmp_path: Path) -> None:
-    if shutil.which("pyinstaller", path=str(Path(sys.executable).parent)) is None:
+    # The build was started when this test was collected (tests/packaging_build.py).
+    build = packaging_build.start()
+    if build is None:
         pytest.skip("PyInstaller is not installed (it is in the `test` extra)")
-    pyinstaller = str(Path(sys.executable).parent / "pyinstaller")
-    build = subprocess.run(
-        [
-            pyinstaller, "--noconfirm", "--log-level", "WARN",
-            "--distpath", str(tmp_path / "dist"), "--workpath", str(tmp_path / "work"),
-            str(ROOT / "packaging" / "threedarm.spec"),
-        ],
-        cwd=ROOT, capture_output=True, text=True, timeout=1500, check=False,
-    )  # fmt: skip
-    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
-    app = tmp_path / "dist" / "threedarm" / "threedarm-gui"
+    rc, log, took_s = build.wait(timeout_s=1500)
+    assert rc == 0, log
+    print(f"PyInstaller build: {took_s:.0f} s")
+    app = build.dist / "threedarm" / "threedarm-gui"
     assert app.is_file()
 
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
@@ -40,8 +33,10 @@ def test_pyinstaller_build_runs_the_headless_demo(tmp_path: Path) -> None:
     env["HOME"] = str(tmp_path / "home")  # the app's settings and log stay out of the user's
     rec = tmp_path / "rec"
     run = subprocess.run(
-        [str(app), "--demo", "--record", str(rec), "--duration", "2", "--time-scale", "4"],
-        capture_output=True, text=True, timeout=300, env=env, check=False,
+        # The first start compiles the kernels (a minute or more on a loaded machine).
+        [str(app), "--demo", "--record", str(rec), "--duration", "2", "--time-scale", "4",
+         "--timeout", "400"],
+        capture_output=True, text=True, timeout=500, env=env, check=False,
     )  # fmt: skip
     assert run.returncode == 0, run.stdout + run.stderr
     csv = Path(run.stdout.strip().splitlines()[-1])
@@ -54,7 +49,7 @@ def test_pyinstaller_build_runs_the_headless_demo(tmp_path: Path) -> None:
     assert meta["subject_code"] == "DEMO"
     # The compiled kernels were cached (the package ships its sources, which numba's cache
     # needs), so later starts load them instead of compiling again.
-    cached = list((tmp_path / "dist").rglob("*.nbi")) + list((tmp_path / "home").rglob("*.nbi"))
+    cached = list(build.dist.rglob("*.nbi")) + list((tmp_path / "home").rglob("*.nbi"))
     assert any("arm_ekf" in p.name for p in cached), cached
     cli = subprocess.run(
         [str(app.parent / "threedarm"), "--version"], capture_output=True, text=True, check=False
