@@ -50,6 +50,7 @@ from reference_pipeline import reference_track
 
 from threedarm_gui.core.aligned_refinement import refined_config
 from threedarm_gui.core.arm_ekf import ArmEkfParams
+from threedarm_gui.core.imu_calibration import ImuCalibration, calibrate_imu
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
 from threedarm_gui.core.swing_calibration import SENSOR_TO_JOINT_M, calibrate_swing
 from threedarm_gui.sim import (
@@ -63,6 +64,7 @@ from threedarm_gui.sim import (
     simulate,
 )
 from threedarm_gui.sim.simulate import SimResult
+from threedarm_gui.storage.imu_calibration_file import corrected_streams
 
 FILTERS = ("ekf", "ekf-unconstrained", "ekf-thesis-lowpass", "3darm", "vqf", "complementary")
 #: The thesis's pre-processing (3.3.1): 1 Hz low-pass on the accelerometer instead of the
@@ -70,11 +72,17 @@ FILTERS = ("ekf", "ekf-unconstrained", "ekf-thesis-lowpass", "3darm", "vqf", "co
 VARIANTS = {
     "ekf-thesis-lowpass": ("ekf", ArmEkfParams(lowpass_hz=1.0, compensate_acceleration=False)),
 }
-#: Realistic conditions: each effect alone, then all of them.
-CONDITIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    *((e, (e,)) for e in EFFECTS),
-    ("all together", EFFECTS),
+#: Realistic conditions: each effect alone, then all of them; the sensor errors again with
+#: each sensor calibrated first (``threedarm imu-calibrate``, last element True).
+CONDITIONS: tuple[tuple[str, tuple[str, ...], bool], ...] = (
+    *((e, (e,), False) for e in EFFECTS),
+    ("all together", EFFECTS, False),
+    ("imu (sensors calibrated)", ("imu",), True),
+    ("all together (sensors calibrated)", EFFECTS, True),
 )
+#: Effects of the sensor-calibration recording: the sensors held in the hand (no skin, strap
+#: or soft tissue), in the same radio conditions.
+CALIBRATION_EFFECTS = ("imu", "outages")
 FREE_S = 60.0
 
 
@@ -194,10 +202,24 @@ class RealisticRun:
     gaps: GapStats | None = None  # conditions with outages
 
 
-def realistic_run(effects: tuple[str, ...], seed: int) -> RealisticRun:
+def imu_calibration_of(effects: tuple[str, ...], seed: int) -> dict[str, ImuCalibration]:
+    """Both sensors calibrated from a simulated recording of the still poses with the same
+    sensors (same seed: the same datasheet errors; the gyro offset is not taken from it)."""
+    poses = SimConfig(
+        movement=MovementSpec(kind="imu_poses"),
+        seed=seed,
+        realism=Realism(tuple(e for e in effects if e in CALIBRATION_EFFECTS)),
+    )
+    streams = simulate(poses).streams
+    return {name: calibrate_imu(s) for name, s in streams.items()}
+
+
+def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False) -> RealisticRun:
     cfg = realistic_config(effects, seed)
     sim = ArmSimulator(cfg)
     res = simulate(cfg)
+    cals = imu_calibration_of(effects, seed) if calibrated else {}
+    res = replace(res, streams=corrected_streams(res.streams, cals))
     lengths = {"upper_length_m": cfg.upper_length_m, "lower_length_m": cfg.lower_length_m}
     tc, _ = refined_config(res.streams, TrackerConfig(**lengths, side=cfg.side))
     out = process_session(res.streams, tc)
@@ -206,7 +228,9 @@ def realistic_run(effects: tuple[str, ...], seed: int) -> RealisticRun:
     if "outages" in effects:
         # The same session without its outages (the samples are otherwise the same).
         ref_res = simulate(realistic_config(tuple(e for e in effects if e != "outages"), seed))
-        no_gap = process_session(ref_res.streams, TrackerConfig(**lengths, side=cfg.side))
+        no_gap = process_session(
+            corrected_streams(ref_res.streams, cals), TrackerConfig(**lengths, side=cfg.side)
+        )
         gaps = gap_stats(sim, res, out.t, out.wrist, no_gap.t, no_gap.wrist)
     ref = reference_track(res.streams, cfg.upper_length_m, cfg.lower_length_m)
     reference = _errors(sim, res, ref.t, ref.elbow, ref.wrist)
@@ -244,8 +268,8 @@ def realistic_table(seeds: int) -> None:
           "| soft-tissue floor elbow / wrist |")  # fmt: skip
     print("|---" * 13 + "|")
     outage_rows = []
-    for name, effects in CONDITIONS:
-        runs = [realistic_run(effects, seed) for seed in range(1, seeds + 1)]
+    for name, effects, calibrated in CONDITIONS:
+        runs = [realistic_run(effects, seed, calibrated) for seed in range(1, seeds + 1)]
         if all(r.gaps is not None for r in runs):
             outage_rows.append((name, [r.gaps for r in runs if r.gaps is not None]))
         ok = [r for r in runs if r.swing is not None]

@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
         filter=args.filter,
         still=args.still,
         report=args.report,
+        imu_calibration=None if args.imu_calibration is None else str(args.imu_calibration),
     )
     jobs = batch.find_sessions(args.folder, args.output)
     if not jobs:

@@ -75,6 +75,11 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--filter", choices=FILTERS, default="ekf", help="orientation filter")
     p.add_argument("--still", type=float, default=10.0, metavar="S", help="still pose length, s")
     p.add_argument(
+        "--imu-calibration", type=Path, metavar="FILE",
+        help="correct the accelerometers and gyroscopes with this file of threedarm "
+        "imu-calibrate (default: the sidecar's imu_calibration, if any)",
+    )  # fmt: skip
+    p.add_argument(
         "--min-valid",
         type=float,
         default=validity.MIN_VALID_FRACTION,
@@ -110,6 +115,7 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
     from threedarm_gui.storage import read_session
 
     session = read_session(args.session)
+    session = _with_imu_calibration(session, getattr(args, "imu_calibration", None))
     meta = session.meta
     need = args.calibration == "aligned"
     try:
@@ -164,6 +170,27 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
         if not refinement.ok:  # the still-pose calibration, as before the refinement
             _warn(f"{prog}: note: headings not refined from the elbow: {refinement.reason}")
     return session, result, doubtful
+
+
+def _with_imu_calibration(session: Session, path: Path | None) -> Session:
+    """``session`` with its samples corrected by the IMU calibration of ``path`` or, when
+    None, of the sidecar (unchanged when there is neither)."""
+    from dataclasses import replace
+
+    from threedarm_gui.storage.imu_calibration_file import (
+        SIDECAR_KEY,
+        corrected_streams,
+        read_imu_calibration,
+        sensors_from_json,
+    )
+
+    if path is not None:
+        cals = read_imu_calibration(path)
+    elif SIDECAR_KEY in session.meta:
+        cals = sensors_from_json(session.meta[SIDECAR_KEY], session.path.with_suffix(".json"))
+    else:
+        return session
+    return replace(session, streams=corrected_streams(session.streams, cals))
 
 
 def _warn(line: str) -> None:

@@ -20,4 +20,5 @@ COMMANDS: tuple[str, ...] = (
     "report",
     "stream",
     "batch",
+    "imu-calibrate",
 )

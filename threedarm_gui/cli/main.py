@@ -28,7 +28,7 @@ def command_module(name: str) -> ModuleType:
     does not pay for the imports of the others (scipy, asyncio, the simulator, plotting)."""
     if name not in COMMANDS:
         raise ValueError(f"unknown command {name!r}")
-    return importlib.import_module(f"threedarm_gui.cli.cmd_{name}")
+    return importlib.import_module(f"threedarm_gui.cli.cmd_{name.replace('-', '_')}")
 
 
 def build_parser(only: Sequence[str] | None = None) -> argparse.ArgumentParser:

@@ -72,12 +72,18 @@ class BatchOptions:
     filter: str = "ekf"
     still: float = 10.0
     report: bool = False
+    #: ``--imu-calibration``: one file of sensor corrections for every session (a path).
+    imu_calibration: str | None = None
 
     def process_args(self, session: Path) -> argparse.Namespace:
         """The namespace ``cmd_process.track`` reads."""
         d = asdict(self)
         d.pop("report")
-        return argparse.Namespace(session=session, command="batch", **d)
+        imu = d.pop("imu_calibration")
+        return argparse.Namespace(
+            session=session, command="batch", imu_calibration=None if imu is None else Path(imu),
+            **d,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -234,6 +240,7 @@ def _report(job: SessionJob, options: BatchOptions) -> None:
     argv = ["report", str(job.source), "-o", str(job.out_dir / f"{job.name}.report.pdf")]
     argv += ["--calibration", options.calibration, "--still", str(options.still)]
     given = {
+        "--imu-calibration": options.imu_calibration,
         "--upper-length": options.upper_length,
         "--lower-length": options.lower_length,
         "--side": options.side,

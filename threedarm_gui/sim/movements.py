@@ -48,6 +48,7 @@ MOVEMENTS: tuple[str, ...] = (
     "swing",
     "free",
     "flexpron",
+    "imu_poses",
 )
 PHASES: tuple[str, ...] = ("still", "swing", "moving")
 
@@ -237,6 +238,39 @@ def _swing(s: _Script, p: SwingParams) -> None:
     s.hold(p.still_after_s)
 
 
+#: Poses of ``imu_poses`` (deg): shoulder flexion, abduction, rotation, elbow flexion,
+#: pronation. Chosen so that gravity points in many directions in both sensors' frames.
+IMU_POSES_DEG: tuple[tuple[float, float, float, float, float], ...] = (
+    (90.0, 0.0, 0.0, 0.0, 0.0),
+    (90.0, 0.0, 60.0, 90.0, 60.0),
+    (90.0, 0.0, -50.0, 45.0, -70.0),
+    (0.0, 90.0, 0.0, 0.0, 0.0),
+    (0.0, 90.0, 70.0, 90.0, -60.0),
+    (0.0, 90.0, -50.0, 120.0, 70.0),
+    (165.0, 0.0, 0.0, 30.0, 0.0),
+    (165.0, 0.0, 60.0, 100.0, -70.0),
+    (-45.0, 0.0, 30.0, 90.0, 70.0),
+    (-45.0, 0.0, -40.0, 20.0, -50.0),
+    (45.0, 60.0, 75.0, 140.0, 0.0),
+    (0.0, 30.0, -60.0, 140.0, 75.0),
+    (120.0, 30.0, 20.0, 60.0, -75.0),
+    (0.0, 0.0, 70.0, 90.0, 0.0),
+    (0.0, 0.0, -55.0, 90.0, 70.0),
+    (60.0, 120.0, 40.0, 10.0, 30.0),
+)
+
+
+def _imu_poses(s: _Script, move_s: float = 2.0, hold_s: float = 2.5) -> None:
+    """The sensor-error calibration poses: each held still, then back to the still pose."""
+    s.label("moving")
+    for flex, abd, rot, elbow, pron in IMU_POSES_DEG:
+        s.move(move_s, flex=flex, abd=abd, rot=rot, elbow=elbow, pron=pron)
+        s.hold(hold_s)
+    s.move(move_s, flex=0.0, abd=0.0, rot=0.0, elbow=0.0, pron=0.0)
+    s.label("still")
+    s.hold(hold_s)
+
+
 def _still_window(phases: list[tuple[float, str]], end_s: float | None) -> AngleFn:
     """Weight 1 during ``still`` phases and 0 otherwise, with 0.3 s min-jerk edges."""
     knots: list[tuple[float, float]] = [(0.0, 1.0)]
@@ -312,6 +346,8 @@ def build_trajectory(spec: MovementSpec, rng: np.random.Generator) -> Trajectory
         _test3(s)
     if kind == "swing":
         _swing(s, spec.swing)
+    if kind == "imu_poses":
+        _imu_poses(s)
     script_end: float | None = s.t
     paths = s.paths()
     phases = list(s.phases)
