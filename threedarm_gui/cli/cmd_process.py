@@ -178,17 +178,16 @@ def _with_imu_calibration(session: Session, path: Path | None) -> Session:
     from dataclasses import replace
 
     from threedarm_gui.storage.imu_calibration_file import (
-        SIDECAR_KEY,
         corrected_streams,
         read_imu_calibration,
-        sensors_from_json,
+        sidecar_imu_calibration,
     )
 
     if path is not None:
         cals = read_imu_calibration(path)
-    elif SIDECAR_KEY in session.meta:
-        cals = sensors_from_json(session.meta[SIDECAR_KEY], session.path.with_suffix(".json"))
     else:
+        cals = sidecar_imu_calibration(session.meta, session.path.with_suffix(".json"))
+    if not cals:
         return session
     return replace(session, streams=corrected_streams(session.streams, cals))
 

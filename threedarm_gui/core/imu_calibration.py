@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from threedarm_gui.core import quaternion as qt
-from threedarm_gui.core.samples import SensorStream
+from threedarm_gui.core.samples import ImuSample, SensorStream
 
 Array = NDArray[np.float64]
 
@@ -89,6 +89,15 @@ class ImuCalibration:
     def apply_row(self, acc: Array, gyr: Array) -> tuple[Array, Array]:
         """One sample: corrected ``acc`` (3,) m/s² and ``gyr`` (3,) rad/s."""
         return self.acc_matrix @ (acc - self.acc_bias_m_s2), self.gyro_matrix @ gyr
+
+    def apply_sample(self, sample: ImuSample) -> ImuSample:
+        """One live sample corrected as :meth:`apply` corrects a stream."""
+        acc, gyr = self.apply_row(np.asarray(sample.acc), np.asarray(sample.gyr))
+        return replace(
+            sample,
+            acc=(float(acc[0]), float(acc[1]), float(acc[2])),
+            gyr=(float(gyr[0]), float(gyr[1]), float(gyr[2])),
+        )
 
     def to_json(self) -> dict[str, Any]:
         return {

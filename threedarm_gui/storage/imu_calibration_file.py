@@ -46,6 +46,13 @@ def sensors_from_json(doc: Any, where: str | os.PathLike[str]) -> dict[str, ImuC
     return out
 
 
+def sidecar_imu_calibration(
+    meta: dict[str, Any], where: str | os.PathLike[str]
+) -> dict[str, ImuCalibration]:
+    """The calibrations of a session's sidecar ``meta`` (read from ``where``); {} without."""
+    return sensors_from_json(meta[SIDECAR_KEY], where) if SIDECAR_KEY in meta else {}
+
+
 def read_imu_calibration(path: Path) -> dict[str, ImuCalibration]:
     """Read a file written by :func:`write_imu_calibration`."""
     try:

@@ -50,8 +50,12 @@ class RecordingMeta:
     devices: list[dict[str, str]] = field(default_factory=list)
     calibration: dict[str, Any] | None = None
     filter: str = "ekf"
+    #: Per sensor, the IMU calibration applied while tracking (``imu_calibration_file``);
+    #: the file keeps the raw readings, so replay and the commands apply it again.
+    imu_calibration: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
+        extra = {} if not self.imu_calibration else {"imu_calibration": self.imu_calibration}
         return {
             "format": FORMAT,
             "side": self.side,
@@ -65,6 +69,7 @@ class RecordingMeta:
             "app_version": __version__,
             "notes": self.notes,
             "recorded_at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            **extra,
         }
 
 

@@ -63,14 +63,22 @@ def process_file(path: Path, filter_name: str) -> ReplayData:
     """Read and process ``path`` (blocking: run it in an executor). Raises
     ``SessionFormatError`` / ``SessionConfigError`` with a one-line message."""
     from threedarm_gui.storage import read_session
+    from threedarm_gui.storage.imu_calibration_file import (
+        corrected_streams,
+        sidecar_imu_calibration,
+    )
 
     session = read_session(path)
     meta = dict(session.meta)
     cfg = tracker_config_from_session(
         meta, filter_name=filter_name, calibration=calibration_from_meta(meta)
     )
-    cfg, _ = refined_config(session.streams, cfg)  # as `threedarm process`
-    res = pipeline.process_session(session.streams, cfg)
+    # As `threedarm process`: the sidecar's sensor corrections, the heading refinement.
+    streams = corrected_streams(
+        session.streams, sidecar_imu_calibration(meta, Path(path).with_suffix(".json"))
+    )
+    cfg, _ = refined_config(streams, cfg)
+    res = pipeline.process_session(streams, cfg)
     codes = sample_validity(res.step_flags, res.outlier)
     poses = col.live_table(res, codes)  # no arrival time in a file: 0
     raw = {

@@ -15,6 +15,7 @@ from typing import Any
 
 from PySide6.QtCore import QObject, Signal
 
+from threedarm_gui.core.imu_calibration import ImuCalibration
 from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.devices.base import DeviceState, SampleSource
 from threedarm_gui.storage.recorder import Recorder, RecordingMeta
@@ -45,6 +46,11 @@ class LiveSession(QObject):
         self.sources: dict[str, SampleSource] = {}
         self.produced: dict[str, int] = {}
         self._listeners: list[Callable[[ImuSample], None]] = []
+        #: Sensor → IMU calibration; samples are corrected after the recorder (which keeps
+        #: them raw) and before the tracker and the wizard see them.
+        self.imu_calibration: dict[str, ImuCalibration] = {}
+        #: Called before sources connect (e.g. a calibration chosen meanwhile takes effect).
+        self.before_connect: Callable[[], None] | None = None
 
     # -- plumbing --------------------------------------------------------------------------
     def sink(self, sample: ImuSample) -> None:
@@ -52,6 +58,9 @@ class LiveSession(QObject):
         self.produced[sample.sensor] = self.produced.get(sample.sensor, 0) + 1
         if self.recorder.recording:
             self.recorder.write(sample)
+        cal = self.imu_calibration.get(sample.sensor)
+        if cal is not None:
+            sample = cal.apply_sample(sample)
         self.queue.put(sample)
         for f in tuple(self._listeners):  # a listener may remove itself (a wizard closing)
             f(sample)
@@ -82,6 +91,8 @@ class LiveSession(QObject):
         """Connect and start ``sources`` (sensor → source); raises ``ConnectionError``."""
         if self.sources:
             await self.disconnect_sources()
+        if self.before_connect is not None:
+            self.before_connect()
         self.state_changed.emit("connecting")
         self.queue.clear()
         self.produced = {}
@@ -121,6 +132,8 @@ class LiveSession(QObject):
             {"sensor": k, "id": s.info.id, "name": s.info.name, "driver": s.info.driver}
             for k, s in self.sources.items()
         ]
+        if self.imu_calibration:
+            meta.imu_calibration = {k: c.to_json() for k, c in self.imu_calibration.items()}
         return self.recorder.start(folder, meta, tuple(self.sources) or ("upper", "lower"))
 
     def stop_recording(self) -> Path | None:

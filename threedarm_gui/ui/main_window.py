@@ -60,6 +60,7 @@ from threedarm_gui.ui.arm_view import ArmWindow
 from threedarm_gui.ui.calibration_state import CalibrationState
 from threedarm_gui.ui.device_policy import DevicePolicy, setting_float
 from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement
+from threedarm_gui.ui.imu_calibration_menu import ImuCalibrationMenu
 from threedarm_gui.ui.live_session import LiveSession
 from threedarm_gui.ui.lsl_markers import MarkerTasksToggle
 from threedarm_gui.ui.lsl_toggle import LslToggle
@@ -143,6 +144,7 @@ class MainWindow(QMainWindow):
         )
         self._default_state = self.saveState()
         self._restore_settings()
+        self.imu_menu.restore()
         self.recover_interrupted_recordings()
         self.refresh_sessions()
 
@@ -302,6 +304,12 @@ class MainWindow(QMainWindow):
             self.live, self.run_task, lambda m: self.show_message(m, 8000), self.show_error, self
         )
         dev_menu.addAction(self.task_markers.action)
+        self.imu_menu = ImuCalibrationMenu(
+            self.live, lambda m: self.show_message(m, 8000), self.show_error, self
+        )
+        self.live.before_connect = self.imu_menu.apply_pending
+        dev_menu.addAction(self.imu_menu.choose_action)
+        dev_menu.addAction(self.imu_menu.clear_action)
         self.calibrate_action = self._action(
             dev_menu, "&Calibrate…", self.open_calibration_wizard, "Ctrl+K"
         )
