@@ -20,21 +20,26 @@ Modes: ``ideal`` (noise-free sensors), ``default`` (the simulator's MPU-9250-lik
 biases and hard iron) ``realistic`` (``sim.realistic`` with every effect but the BLE outages:
 sensors on the skin off the joints, strap errors, soft tissue, datasheet IMU errors, clock
 errors, a magnetic dipole; the mounting is then only nominally aligned) and ``outages``
-(the BLE outages alone, shown apart because the tracker does not yet recover from them).
+(the BLE outages alone, shown apart because the tracker does not yet recover from them);
+``real-cal``: ``realistic`` with both sensors corrected by ``threedarm imu-calibrate``'s fit
+from a simulated recording of the ``imu_poses`` with the same sensors.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core.imu_calibration import calibrate_imu
 from threedarm_gui.core.joint_angles import ANGLE_COLUMNS, joint_angles
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
 from threedarm_gui.sim import EFFECTS, MovementSpec, Realism, SensorModel, SimConfig, simulate
 from threedarm_gui.sim.isb_truth import isb_truth
+from threedarm_gui.storage.imu_calibration_file import corrected_streams
 
 Array = NDArray[np.float64]
 MOVEMENTS = (("protocol", None), ("free", 70.0), ("flexpron", 70.0))
@@ -44,11 +49,15 @@ ISB = tuple(c.removesuffix("_deg") for c in ANGLE_COLUMNS[:6])
 #: 10° above where ``core.joint_angles`` starts holding the plane, so that estimate and
 #: truth crossing the threshold a moment apart are not counted as a 90° error.
 AWAY_FROM_LOCK_DEG = 20.0
+REALISTIC = Realism(tuple(e for e in EFFECTS if e != "outages"))
+#: Mode → sensor model, realistic effects, whether the sensors are calibrated first
+#: (``threedarm imu-calibrate`` on a simulated recording of the poses with the same sensors).
 MODES = {
-    "ideal": (SensorModel.ideal, Realism()),
-    "default": (SensorModel, Realism()),
-    "realistic": (SensorModel, Realism(tuple(e for e in EFFECTS if e != "outages"))),
-    "outages": (SensorModel, Realism(("outages",))),
+    "ideal": (SensorModel.ideal, Realism(), False),
+    "default": (SensorModel, Realism(), False),
+    "realistic": (SensorModel, REALISTIC, False),
+    "real-cal": (SensorModel, REALISTIC, True),
+    "outages": (SensorModel, Realism(("outages",)), False),
 }
 
 
@@ -65,7 +74,13 @@ def errors_of(
     )
     sim = simulate(cfg)
     assert sim.truth is not None
-    res = process_session(sim.streams, TrackerConfig(side=side))
+    streams = sim.streams
+    if MODES[mode][2]:
+        poses = replace(cfg, movement=MovementSpec(kind="imu_poses"), duration_s=None,
+                        realism=Realism(("imu",)))  # fmt: skip
+        cals = {n: calibrate_imu(s) for n, s in simulate(poses).streams.items()}
+        streams = corrected_streams(streams, cals)
+    res = process_session(streams, TrackerConfig(side=side))
     tr = sim.truth.at(res.t)
     est = joint_angles(res.q_upper, res.q_lower, side).as_dict()
     ref = isb_truth(tr, side, lock_deg=AWAY_FROM_LOCK_DEG)
