@@ -41,6 +41,7 @@ from threedarm_gui.core.kinematics import (
     joint_positions,
     shoulder_elevation_deg,
 )
+from threedarm_gui.core.row_blocks import row_blocks
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
 from threedarm_gui.core.screening import bad_samples, is_bad
 from threedarm_gui.core.segment_lengths import (
@@ -166,12 +167,6 @@ class PairedStreams:
     outlier: NDArray[np.bool_]
 
 
-def _nan_rows(a: Array, rows: NDArray[np.bool_]) -> Array:
-    out = np.array(a, dtype=np.float64, copy=True)
-    out[rows] = np.nan
-    return out
-
-
 def upper_gap_rows(t_upper: Array, t_lower: Array, hold_s: float) -> NDArray[np.bool_]:
     """(M,) which forearm times ``t_lower`` get a row of their own: those after the first
     upper sample with no upper sample (good or bad) within ``hold_s`` — inside an outage of
@@ -209,9 +204,24 @@ def pair_streams(
     t = t[order]
     is_upper = order < upper.t.shape[0]
 
+    # Built in place, one (N, 3) array per reading (an 8-hour session has millions of
+    # rows: no NaN-masked copy of the input, no stacked temporaries).
+    if is_upper.all():  # no rows of the forearm's own: the upper rows in time order
+        from_upper = order
+        nan_upper = bad_u[order]
+    else:
+        from_upper = order[is_upper]
+        nan_upper = np.ones(t.shape[0], dtype=bool)
+        nan_upper[is_upper] = bad_u[from_upper]
+
     def upper_rows(a: Array) -> Array:
-        out = np.full((t.shape[0], 3), np.nan)
-        out[is_upper] = _nan_rows(a, bad_u)[order[is_upper]]
+        a = np.asarray(a, dtype=np.float64)
+        out = np.empty((t.shape[0], 3))
+        if from_upper is order:
+            np.take(a, order, axis=0, out=out)
+        else:
+            out[is_upper] = a[from_upper]
+        out[nan_upper] = np.nan
         return out
 
     n = lt.shape[0]
@@ -230,13 +240,16 @@ def pair_streams(
         missing = ~ok
 
         def interp(a: Array) -> Array:
-            cols = [np.interp(t, lt, a[good, j]) for j in range(3)]
-            return _nan_rows(np.column_stack(cols), missing)
+            out = np.empty((t.shape[0], 3))
+            for j in range(3):
+                out[:, j] = np.interp(t, lt, a[good, j])
+            out[missing] = np.nan
+            return out
 
         lows = [interp(lower.acc), interp(lower.gyr), interp(lower.mag)]
     # A dropped forearm sample counts at the first output row at or after it.
     outlier = np.zeros(t.shape[0], dtype=bool)
-    outlier[is_upper] = bad_u[order[is_upper]]
+    outlier[is_upper] = bad_u[from_upper]
     if bad_l.any() and t.shape[0]:
         rows = np.searchsorted(t, lower.t[bad_l], side="left")
         outlier[rows[rows < t.shape[0]]] = True
@@ -504,12 +517,19 @@ def process_session(streams: dict[str, SensorStream], config: TrackerConfig) -> 
     )
     lower = stream_on_upper_clock(lower, calib.lower_time_offset_s)
     paired = pair_streams(upper, lower, config.max_interp_s)
+    t, outlier = paired.t, paired.outlier
     if config.filter in PER_SENSOR_FILTERS:
         states = _per_sensor_states(_held(paired), calib, config, rate)
-        flags = np.zeros(len(paired.t), dtype=np.int64)
+        flags = np.zeros(len(t), dtype=np.int64)
     else:
         states, flags = _EkfRunner(calib, config.ekf_params(), rate).run(paired)
-    return _result(paired.t, states, calib, flags, paired.outlier)
+    del paired  # the paired readings (six (N, 3) arrays) are not needed any more
+    # Contiguous (N, 4) each: the row loops of core.quaternion would copy the strided
+    # columns of the state table again for every product and rotation.
+    q_u = np.ascontiguousarray(states[:, arm_ekf.OUT_Q_U])
+    q_l = np.ascontiguousarray(states[:, arm_ekf.OUT_Q_L])
+    del states
+    return _result(t, q_u, q_l, calib, flags, outlier)
 
 
 def _held(ps: PairedStreams) -> PairedStreams:
@@ -562,21 +582,31 @@ def _per_sensor_states(
 
 def _result(
     t: Array,
-    states: Array,
+    q_u: Array,
+    q_l: Array,
     calib: BodyCalibration,
     flags: NDArray[np.int64],
     outlier: NDArray[np.bool_],
 ) -> ProcessResult:
-    q_u, q_l = states[:, arm_ekf.OUT_Q_U], states[:, arm_ekf.OUT_Q_L]
-    elbow, wrist = joint_positions(q_u, q_l, calib.upper_length_m, calib.lower_length_m)
+    """The kinematic chain of segment orientations ``q_u``, ``q_l`` (N, 4), row by row,
+    computed in blocks of rows (the same values, short temporaries)."""
+    n = t.shape[0]
+    elbow, wrist = np.empty((n, 3)), np.empty((n, 3))
+    flexion, elevation = np.empty(n), np.empty(n)
+    for b in row_blocks(n):
+        elbow[b], wrist[b] = joint_positions(
+            q_u[b], q_l[b], calib.upper_length_m, calib.lower_length_m
+        )
+        flexion[b] = elbow_flexion_deg(q_u[b], q_l[b])
+        elevation[b] = shoulder_elevation_deg(q_u[b])
     return ProcessResult(
         t=t,
         elbow=elbow,
         wrist=wrist,
         q_upper=q_u,
         q_lower=q_l,
-        elbow_flexion_deg=elbow_flexion_deg(q_u, q_l),
-        shoulder_elevation_deg=shoulder_elevation_deg(q_u),
+        elbow_flexion_deg=flexion,
+        shoulder_elevation_deg=elevation,
         calibration=calib,
         step_flags=flags,
         outlier=outlier,
