@@ -76,25 +76,25 @@ def session_angles(args: argparse.Namespace) -> SessionAngles:
     session, result, doubtful = track_with_doubt(args)
     codes = validity.sample_validity(result.step_flags, result.outlier, doubtful)
     side = result.calibration.side
+    meta, warnings = dict(session.meta), list(session.warnings)
     try:
-        tasks = tasks_from_meta(session.meta, str(Path(args.session).with_suffix(".json")))
+        tasks = tasks_from_meta(meta, str(Path(args.session).with_suffix(".json")))
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    angles = joint_angles(result.q_upper, result.q_lower, side)
     t = result.t
     # The still pose (and with a swing calibration the swing and the rest after it) is the
     # calibration, not tracked movement.
     start = t[0] + args.still if t.size else 0.0
     if args.calibration == "swing" and t.size:
         start = max(start, _swing_end_s(session.streams, float(t[0])))
+    del session  # the raw streams (hundreds of MB for a long session) are not needed now
+    angles = joint_angles(result.q_upper, result.q_lower, side)
     tracked = t >= start if t.size else np.zeros(0, dtype=bool)
     # Samples carried through a gap or skipped as outliers are not measured movement.
     tracked &= codes <= validity.Validity.CALIBRATION_DOUBTFUL
     if not tracked.any():
         raise UserError(f"{args.session}: nothing tracked after the {args.still:g} s still pose")
-    return SessionAngles(
-        dict(session.meta), side, result, angles, tracked, tasks, list(session.warnings), codes
-    )
+    return SessionAngles(meta, side, result, angles, tracked, tasks, warnings, codes)
 
 
 #: How far into a recording the calibration swing is looked for (s).

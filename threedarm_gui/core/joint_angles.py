@@ -59,6 +59,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.row_blocks import row_blocks
 
 Array = NDArray[np.float64]
 
@@ -277,9 +278,25 @@ def joint_angles(
     ql = np.atleast_2d(qt.as_quat(q_lower))
     if qu.shape != ql.shape:
         raise ValueError(f"q_upper {qu.shape} and q_lower {ql.shape} differ in shape")
+    st = state if state is not None else AngleState()
+    n = qu.shape[0]
+    blocks = list(row_blocks(n))
+    if len(blocks) == 1:
+        return _angles(qu, ql, side, st)
+    # A long session block by block, the held angles carried in ``st`` as between the
+    # chunks of a live session: the same values, temporaries one block long.
+    out = JointAngles(*(np.empty(n) for _ in ANGLE_COLUMNS))
+    for b in blocks:
+        part = _angles(qu[b], ql[b], side, st)
+        for name, col in out.as_dict().items():
+            col[b] = getattr(part, name)
+    return out
+
+
+def _angles(qu: Array, ql: Array, side: str, st: AngleState) -> JointAngles:
+    """:func:`joint_angles` of (N, 4) arrays in one piece."""
     if side == "left":
         qu, ql = mirror_to_right(qu), mirror_to_right(ql)
-    st = state if state is not None else AngleState()
     plane, elev, rot = shoulder_isb_deg(qu, st)
     flex, carry, pron = elbow_isb_deg(qu, ql)
     sflex, sabd = shoulder_planar_deg(qu, st)

@@ -175,3 +175,33 @@ def test_clinical_solution_does_not_flip_where_both_are_equal() -> None:
     ang = joint_angles(q, q)
     jumps = np.abs(np.diff(ang.shoulder_flexion)) > 90.0
     assert np.count_nonzero(jumps) == 0
+
+
+def test_a_long_series_in_blocks_gives_the_one_piece_angles(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The arm goes up and back down to near 0° elevation (the gimbal lock, plane held) at
+    # every block boundary, turning about the vertical meanwhile, and raised sideways past
+    # the clinical solutions' switch line: the held angles must carry from block to block.
+    from threedarm_gui.core import joint_angles as ja
+    from threedarm_gui.core import row_blocks
+
+    rng = np.random.default_rng(3)
+    n = 5 * 4096 + 123
+    i = np.arange(n)
+    elev = 0.5 + 120.0 * (1.0 - np.cos(2.0 * np.pi * i / 4096)) / 2.0
+    turn = 200.0 * i / n
+    z, y = np.array(Z), np.array(Y)
+    qu = qt.multiply(
+        qt.from_rotvec(np.radians(turn)[:, None] * z), qt.from_rotvec(np.radians(elev)[:, None] * y)
+    )
+    ql = qt.multiply(qu, qt.from_rotvec(rng.normal(0.0, 0.5, (n, 3))))
+    monkeypatch.setattr(row_blocks, "BLOCK_ROWS", 4096)
+    for side in ("right", "left"):
+        whole = ja._angles(qu, ql, side, AngleState())
+        blocked = joint_angles(qu, ql, side)
+        assert len(list(row_blocks.row_blocks(n))) == 5
+        elev = whole.shoulder_elevation
+        assert np.any(elev < ja.GIMBAL_ELEVATION_DEG) and np.any(elev > 30.0)
+        for name, col in whole.as_dict().items():
+            assert np.array_equal(getattr(blocked, name), col), name
