@@ -463,7 +463,7 @@ def refine_aligned_heading(
     the upper arm changes direction. Returns the refined calibration and the report; when
     a check fails the calibration is returned unchanged and ``report.reason`` says why.
     """
-    grid = resample_streams(streams)
+    grid = resample_streams(streams, with_mag=False)  # the refinement uses no magnetometer
     return refine_aligned_on_grid(calibration, grid, t_from, limits, phase_params)
 
 

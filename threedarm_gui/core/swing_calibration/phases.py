@@ -109,8 +109,12 @@ def rest_gyro_bias(gyr: Array, acc: Array, dt: float, window_s: float = 1.0) -> 
     n = max(2, min(len(gyr), round(window_s / dt)))
 
     def variance(x: Array) -> Array:
+        # In place (the same arithmetic): a whole-shift session has millions of rows.
         mean = moving_average(x, n)
-        out: Array = np.sum(moving_average(x**2, n) - mean**2, axis=1)
+        spread = moving_average(x**2, n)
+        np.square(mean, out=mean)
+        spread -= mean
+        out: Array = np.sum(spread, axis=1)
         return out
 
     score = variance(acc) + STANDARD_GRAVITY_M_S2**2 * variance(gyr)

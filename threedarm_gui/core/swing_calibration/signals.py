@@ -68,12 +68,17 @@ def _gap_mask(t_new: Array, t: Array, dt: float) -> NDArray[np.bool_]:
 
 
 def _interp(t_new: Array, t: Array, x: Array) -> Array:
-    out: Array = np.stack([np.interp(t_new, t, x[:, k]) for k in range(x.shape[1])], axis=1)
+    out: Array = np.empty((t_new.shape[0], x.shape[1]))
+    for k in range(x.shape[1]):  # column by column into the result (no stacked copy)
+        out[:, k] = np.interp(t_new, t, x[:, k])
     return out
 
 
-def resample_streams(streams: dict[str, SensorStream]) -> CommonGrid:
+def resample_streams(streams: dict[str, SensorStream], *, with_mag: bool = True) -> CommonGrid:
     """Interpolate the upper and lower streams onto a grid at the upper sensor's median rate.
+
+    ``with_mag`` False leaves the magnetometers out (``mag`` empty), for the callers that do
+    not use them: on a whole-shift session that is hundreds of MB and as many interpolations.
 
     Raises :class:`CalibrationError` when a sensor is missing, has too few samples or the two
     recordings do not overlap.
@@ -96,7 +101,7 @@ def resample_streams(streams: dict[str, SensorStream]) -> CommonGrid:
     t = t0 + dt * np.arange(n, dtype=np.float64)
     acc = {k: _interp(t, streams[k].t, streams[k].acc) for k in SENSORS}
     gyr = {k: _interp(t, streams[k].t, streams[k].gyr) for k in SENSORS}
-    mag = {k: _interp(t, streams[k].t, streams[k].mag) for k in SENSORS}
+    mag = {k: _interp(t, streams[k].t, streams[k].mag) for k in SENSORS} if with_mag else {}
     gap = _gap_mask(t, up.t, dt) | _gap_mask(t, lo.t, dt)
     return CommonGrid(t=t, dt=dt, acc=acc, gyr=gyr, mag=mag, in_gap=gap)
 
