@@ -4,6 +4,7 @@ same data, in the same run.
 
     python benchmarks/bench_speed.py [--hours 8] [--rate 50] [--short 60] [--short-rate 100]
                                      [--rounds 3] [--no-metrics] [--baseline-kernel OLD.py]
+                                     [--baseline-tree OLD_CHECKOUT]
 
 Prints one table: wall and CPU time (user + system, of the command's process), samples per
 second (both sensors counted) and peak memory for each command, the stages of ``process``
@@ -19,6 +20,12 @@ grow with it, the CPU times much less.
 of it, in the same process and interleaved (best of several rounds each, so the machine's
 load hits both alike), and prints the ratio; e.g. for the previous commit:
 ``git show HEAD~1:threedarm_gui/core/arm_ekf.py > /tmp/old_arm_ekf.py``.
+
+``--baseline-tree OLD_CHECKOUT`` also runs the long session's ``process`` and ``metrics``
+from another checkout of the package (e.g. ``git worktree add /tmp/old HEAD~3``), each
+right after the current one on the same file, printed as ``(baseline)`` rows, and checks
+that both give the same ``metrics --json`` output and ``process`` CSV byte for byte. The
+8-hour 100 Hz figures: ``--hours 8 --rate 100 --short 0``.
 """
 
 from __future__ import annotations
@@ -62,17 +69,25 @@ PEAK = (
 )
 
 
-def run_child(code: str, *args: str) -> tuple[float, float, float | None]:
+def run_child(
+    code: str, *args: str, tree: Path | None = None, stdout: Path | None = None
+) -> tuple[float, float, float | None]:
     """Run ``python -c code args``: (wall s, CPU s of the child, its peak RSS in MB or None
-    where ``/proc`` is missing)."""
+    where ``/proc`` is missing). ``tree``: import the package from that checkout instead;
+    ``stdout``: keep the child's output in that file."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree.resolve())
     t0 = time.perf_counter()
     cmd = [sys.executable, "-c", PEAK + code, *args]
-    proc = subprocess.Popen(
-        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
-    assert proc.stderr is not None
-    err = proc.stderr.read()
+    out = open(stdout, "wb") if stdout is not None else subprocess.DEVNULL
+    try:
+        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.PIPE, text=True)
+        assert proc.stderr is not None
+        err = proc.stderr.read()
+    finally:
+        if stdout is not None:
+            out.close()  # type: ignore[union-attr]
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -184,6 +199,8 @@ def main() -> None:
     ap.add_argument("--no-metrics", action="store_true", help="skip threedarm metrics")
     ap.add_argument("--baseline-kernel", type=Path, metavar="OLD.py",
                     help="another arm_ekf.py to time the EKF loop against")  # fmt: skip
+    ap.add_argument("--baseline-tree", type=Path, metavar="DIR",
+                    help="another checkout: its long-session commands beside ours")  # fmt: skip
     args = ap.parse_args()
     from threedarm_gui.storage import read_session
 
@@ -212,13 +229,29 @@ def main() -> None:
         print(f"session: {args.hours:g} h, 2 sensors at {args.rate:g} Hz, {n} samples, "
               f"{mb:.0f} MB (made in {made:.0f} s)")  # fmt: skip
         out = str(Path(d) / "out.csv")
-        run_child(ENTRY, "process", str(src), "-o", out)  # warm-up: numba caches compile
         label = f"{args.hours:g} h"
-        w, c, m = run_child(ENTRY, "process", str(src), "-o", out)
-        long_rows = [(f"{label}: threedarm process (read, track, write)", w, c, m)]
+        trees: list[tuple[str, Path | None]] = [("", None)]
+        if args.baseline_tree is not None:
+            trees.append((" (baseline)", args.baseline_tree))
+        for _, tree in trees:  # warm-up: numba caches compile
+            run_child(ENTRY, "process", str(src), "-o", out, tree=tree)
+        long_rows: list[tuple[str, float, float | None, float | None]] = []
+        for suffix, tree in trees:
+            o = str(Path(d) / f"out{len(long_rows)}.csv")
+            w, c, m = run_child(ENTRY, "process", str(src), "-o", o, tree=tree)
+            long_rows.append((f"{label}: threedarm process{suffix}", w, c, m))
         if not args.no_metrics:
-            w, c, m = run_child(ENTRY, "metrics", str(src), "--json")
-            long_rows.append((f"{label}: threedarm metrics (read, track, angles)", w, c, m))
+            for k, (suffix, tree) in enumerate(trees):
+                js = Path(d) / f"metrics{k}.json"
+                w, c, m = run_child(ENTRY, "metrics", str(src), "--json", tree=tree, stdout=js)
+                long_rows.append((f"{label}: threedarm metrics{suffix}", w, c, m))
+        if args.baseline_tree is not None:
+            same = [Path(d, "out0.csv").read_bytes() == Path(d, "out1.csv").read_bytes()]
+            if not args.no_metrics:
+                same.append(
+                    Path(d, "metrics0.json").read_bytes() == Path(d, "metrics1.json").read_bytes()
+                )
+            print(f"outputs identical to the baseline's (process CSV, metrics JSON): {same}")
 
         from threedarm_gui.core.pipeline import TrackerConfig, process_session
 
@@ -250,10 +283,10 @@ def main() -> None:
           f"{os.cpu_count()} CPUs")  # fmt: skip
     head = f"{'what':<50}{'wall s':>8}{'CPU s':>8}{'samples/s':>12}{'peak MB':>9}{'x VQF':>7}"
     print(head)
-    for name, w, c, m, count, t_v in rows:
-        cpu = f"{c:8.2f}" if c is not None else f"{'':8}"
-        peak = f"{m:9.0f}" if m is not None else f"{'':9}"
-        print(f"{name:<50}{w:8.2f}{cpu}{count / w:12.0f}{peak}{w / t_v:7.1f}")
+    for name, wall, cpu_s, peak_mb, count, t_v in rows:
+        cpu = f"{cpu_s:8.2f}" if cpu_s is not None else f"{'':8}"
+        peak = f"{peak_mb:9.0f}" if peak_mb is not None else f"{'':9}"
+        print(f"{name:<50}{wall:8.2f}{cpu}{count / wall:12.0f}{peak}{wall / t_v:7.1f}")
     if args.baseline_kernel is not None:
         kernel = {name: w for name, w, *_ in rows if name.startswith("EKF loop alone")}
         base, cur = kernel.values()
