@@ -380,6 +380,7 @@ def read_session(
             ))  # fmt: skip
             idx = idx[np.concatenate(([True], dt != 0.0))]
         plans[-1] = (name, idx, events)
+        del t, dt  # (N,) each: not kept beside the next sensor's while the file is in memory
     del buf, data
 
     streams: dict[str, SensorStream] = {}
