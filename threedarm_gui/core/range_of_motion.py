@@ -106,14 +106,23 @@ def rom(x: Array) -> Rom:
     return Rom(float(np.min(v)), float(np.max(v)))
 
 
-def repetitions(t: Array, x: Array, prominence_deg: float = DEFAULT_PROMINENCE_DEG) -> Repetitions:
-    """Repetitions of ``x`` (N,) deg on times ``t`` (N,) s (module doc)."""
+def repetitions(
+    t: Array,
+    x: Array,
+    prominence_deg: float = DEFAULT_PROMINENCE_DEG,
+    step: _MedianStep | None = None,
+) -> Repetitions:
+    """Repetitions of ``x`` (N,) deg on times ``t`` (N,) s (module doc). ``step``: the
+    median time step of ``t``, worked out once for several angles on the same times."""
     ok = np.isfinite(x)
-    t, x = t[ok], x[ok]
+    if ok.all():  # (no copies of a whole session's series)
+        dt = step.of_all() if step is not None else _median_step(t)
+    else:
+        t, x = t[ok], x[ok]
+        dt = _median_step(t)
     if x.size < 3:
         e = np.empty(0)
         return Repetitions(e, e.copy(), e.copy())
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     distance = max(1, round(MIN_REP_INTERVAL_S / dt)) if dt > 0 else 1
     peaks, _ = find_peaks(x, prominence=prominence_deg, distance=distance)
     if peaks.size == 0:
@@ -123,6 +132,24 @@ def repetitions(t: Array, x: Array, prominence_deg: float = DEFAULT_PROMINENCE_D
     idx = np.arange(t.size, dtype=np.float64)
     dur = np.interp(right, idx, t) - np.interp(left, idx, t)
     return Repetitions(t[peaks], x[peaks], dur)
+
+
+def _median_step(t: Array) -> float:
+    """Median time step (s) of ``t``; 1 for fewer than two samples."""
+    return float(np.median(np.diff(t))) if t.size > 1 else 1.0
+
+
+class _MedianStep:
+    """:func:`_median_step` of ``t``, computed on first use only."""
+
+    def __init__(self, t: Array) -> None:
+        self._t = t
+        self._dt: float | None = None
+
+    def of_all(self) -> float:
+        if self._dt is None:
+            self._dt = _median_step(self._t)
+        return self._dt
 
 
 def tasks_from_meta(meta: Mapping[str, Any], source: str = "sidecar") -> list[Task]:
@@ -194,12 +221,13 @@ def summarise(
     """ROM and repetitions of each of ``angles`` (name → (N,) deg) where ``mask``."""
     m = np.ones(t.shape, dtype=bool) if mask is None else mask
     tm = t[m]
+    step = _MedianStep(tm)
     return RomSummary(
         label=label,
         t_start_s=float(tm[0]) if tm.size else float("nan"),
         t_end_s=float(tm[-1]) if tm.size else float("nan"),
         rom={k: rom(v[m]) for k, v in angles.items()},
-        repetitions={k: repetitions(tm, v[m], prominence_deg) for k, v in angles.items()},
+        repetitions={k: repetitions(tm, v[m], prominence_deg, step) for k, v in angles.items()},
     )
 
 
