@@ -214,10 +214,15 @@ def pair_streams(
         nan_upper = np.ones(t.shape[0], dtype=bool)
         nan_upper[is_upper] = bad_u[from_upper]
 
+    # The usual case: no rows of the forearm's own and the upper times in order already.
+    in_order = from_upper is order and bool(np.all(order[1:] > order[:-1]))
+
     def upper_rows(a: Array) -> Array:
         a = np.asarray(a, dtype=np.float64)
         out = np.empty((t.shape[0], 3))
-        if from_upper is order:
+        if in_order:
+            out[:] = a
+        elif from_upper is order:
             np.take(a, order, axis=0, out=out)
         else:
             out[is_upper] = a[from_upper]
@@ -239,10 +244,12 @@ def pair_streams(
         ok |= (b == n) & (t - lt[-1] <= hold)
         missing = ~ok
 
+        all_good = bool(good.all())
+
         def interp(a: Array) -> Array:
             out = np.empty((t.shape[0], 3))
             for j in range(3):
-                out[:, j] = np.interp(t, lt, a[good, j])
+                out[:, j] = np.interp(t, lt, a[:, j] if all_good else a[good, j])
             out[missing] = np.nan
             return out
 
