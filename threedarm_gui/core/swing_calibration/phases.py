@@ -108,20 +108,21 @@ def rest_gyro_bias(gyr: Array, acc: Array, dt: float, window_s: float = 1.0) -> 
     for rest; the recording starts with a still pose, so some window is at rest."""
     n = max(2, min(len(gyr), round(window_s / dt)))
 
-    def variance(x: Array) -> Array:
-        # In place (the same arithmetic): a whole-shift session has millions of rows.
+    def variance(x: Array) -> tuple[Array, Array]:
+        """Summed moving variance (N,) and the moving mean (N, 3) of ``x``."""
         mean = moving_average(x, n)
         spread = moving_average(x**2, n)
-        np.square(mean, out=mean)
-        spread -= mean
+        spread -= np.square(mean)  # in place: a whole-shift session has millions of rows
         out: Array = np.sum(spread, axis=1)
-        return out
+        return out, mean
 
-    score = variance(acc) + STANDARD_GRAVITY_M_S2**2 * variance(gyr)
+    var_acc, _ = variance(acc)
+    var_gyr, mean_gyr = variance(gyr)
+    score = var_acc + STANDARD_GRAVITY_M_S2**2 * var_gyr
     half = n // 2
     inner = score[half : max(len(score) - half, half + 1)]
     k = half + int(np.argmin(inner)) if len(inner) else int(np.argmin(score))
-    out: Array = moving_average(gyr, n)[k]
+    out: Array = mean_gyr[k].copy()
     return out
 
 
