@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import uniform_filter1d
-from scipy.signal import savgol_filter
 
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
 
@@ -124,6 +123,10 @@ def smooth_and_derivative(x: Array, dt: float, window_s: float) -> tuple[Array, 
     The same window is used for both so that a signal and its derivative keep the same
     bandwidth when they are combined (ω and ω̇ in the rigid-body relation).
     """
+    # Imported here: scipy.signal takes about a second to import, and the batch tracking
+    # (the aligned refinement uses this module's grid) never smooths this way.
+    from scipy.signal import savgol_filter
+
     n = odd_window(window_s, dt, minimum=5)
     n = min(n, x.shape[0] - (1 - x.shape[0] % 2))
     s: Array = savgol_filter(x, n, 3, deriv=0, axis=0, mode="interp")
