@@ -76,13 +76,16 @@ def run_child(
     where ``/proc`` is missing). ``tree``: import the package from that checkout instead;
     ``stdout``: keep the child's output in that file."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    if tree is not None:
-        env["PYTHONPATH"] = str(tree.resolve())
+    cwd = None
+    if tree is not None:  # (run from there too: ``-c`` puts the working directory first)
+        cwd = env["PYTHONPATH"] = str(tree.resolve())
     t0 = time.perf_counter()
     cmd = [sys.executable, "-c", PEAK + code, *args]
     out = open(stdout, "wb") if stdout is not None else subprocess.DEVNULL
     try:
-        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            cmd, env=env, cwd=cwd, stdout=out, stderr=subprocess.PIPE, text=True
+        )
         assert proc.stderr is not None
         err = proc.stderr.read()
     finally:
@@ -233,6 +236,11 @@ def main() -> None:
         trees: list[tuple[str, Path | None]] = [("", None)]
         if args.baseline_tree is not None:
             trees.append((" (baseline)", args.baseline_tree))
+            where = Path(d) / "where.txt"
+            for _, tree in trees:
+                run_child("import threedarm_gui; print(threedarm_gui.__file__)", tree=tree,
+                          stdout=where)  # fmt: skip
+                print(f"package imported from {where.read_text().strip()}")
         for _, tree in trees:  # warm-up: numba caches compile
             run_child(ENTRY, "process", str(src), "-o", out, tree=tree)
         long_rows: list[tuple[str, float, float | None, float | None]] = []
