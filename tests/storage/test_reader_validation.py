@@ -156,6 +156,24 @@ def test_duplicate_t_is_skipped_and_counted(write_csv: WriteCsv) -> None:
     assert refused(path, strict=True).line == 4
 
 
+def test_time_checks_find_repeats_and_steps_back_across_row_blocks(
+    write_csv: WriteCsv, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Blocks of 2 steps: repeats in several blocks and at a block boundary, the step back
+    # in a later block than the first repeat.
+    from threedarm_gui.core import row_blocks
+
+    monkeypatch.setattr(row_blocks, "BLOCK_ROWS", 2)
+    times = [0.0, 0.02, 0.02, 0.04, 0.06, 0.06, 0.06, 0.08, 0.1, 0.12, 0.12]
+    s = read_session(write_csv([row(t) for t in times]), unit_checks=False)
+    np.testing.assert_array_equal(s.stream("upper").t, [0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.12])
+    assert s.skipped.duplicate_t == 4
+    assert any("s.csv:4: sensor 'upper': skipped 4 rows repeating" in w for w in s.warnings)
+    err = refused(write_csv([row(t) for t in [*times[:8], 0.07, 0.1]]))
+    assert err.line == 10 and "t goes back from 0.080000 to 0.070000" in str(err)
+    assert "after line 9" in str(err)
+
+
 def test_sensor_declared_but_without_rows(write_csv: WriteCsv, tmp_path: Path) -> None:
     path = write_csv(good_lines(5, sensors=("upper",)))
     (tmp_path / "s.json").write_text(json.dumps({"sensors": ["upper", "lower"]}))

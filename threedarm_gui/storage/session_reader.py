@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core.row_blocks import row_blocks
 from threedarm_gui.core.samples import KNOWN_SENSORS, SensorStream
 from threedarm_gui.storage import csv_parse
 from threedarm_gui.storage.errors import SessionFormatError
@@ -358,19 +359,16 @@ def read_session(
                     (False, None, f"sensor {name!r} is declared in the sidecar but has no rows")
                 )
             continue
-        t = vals[idx, 0]
-        dt = np.diff(t)
-        back = np.flatnonzero(dt < 0.0)
-        if back.size:
-            i = int(back[0])
+        i, dup = _time_steps(vals[:, 0], idx)
+        if i >= 0:
+            t_i, t_next = vals[idx[i], 0], vals[idx[i + 1], 0]
             events.append((
                 True,
                 _line_of(buf, int(starts[idx[i + 1]])),
-                f"t goes back from {t[i]:.6f} to {t[i + 1]:.6f} for sensor {name!r} "
+                f"t goes back from {t_i:.6f} to {t_next:.6f} for sensor {name!r} "
                 f"(after line {_line_of(buf, int(starts[idx[i]]))})",
             ))  # fmt: skip
             break
-        dup = np.flatnonzero(dt == 0.0)
         if dup.size:
             skipped.duplicate_t += int(dup.size)
             events.append((
@@ -378,9 +376,10 @@ def read_session(
                 _line_of(buf, int(starts[idx[dup[0] + 1]])),
                 f"sensor {name!r}: skipped {dup.size} rows repeating the previous t (first here)",
             ))  # fmt: skip
-            idx = idx[np.concatenate(([True], dt != 0.0))]
+            unique = np.ones(idx.size, dtype=bool)
+            unique[dup + 1] = False
+            idx = idx[unique]
         plans[-1] = (name, idx, events)
-        del t, dt  # (N,) each: not kept beside the next sensor's while the file is in memory
     del buf, data
 
     streams: dict[str, SensorStream] = {}
@@ -410,6 +409,27 @@ def read_session(
         skipped=skipped,
         columns=columns,
     )
+
+
+def _time_steps(
+    t_col: NDArray[np.float64], idx: NDArray[np.int64]
+) -> tuple[int, NDArray[np.int64]]:
+    """Of the times ``t = t_col[idx]``: the first ``i`` where ``t[i + 1] < t[i]`` (-1 if
+    none; then nothing else is returned) and every ``i`` where ``t[i + 1] == t[i]``.
+
+    Worked out in blocks of rows: this runs while the file's bytes are still in memory
+    (the read's peak), so no full-length time or step arrays are made beside them.
+    """
+    repeats: list[NDArray[np.int64]] = []
+    for b in row_blocks(max(idx.size - 1, 0)):  # b: positions i of the steps t[i + 1] - t[i]
+        dt = np.diff(t_col[idx[b.start : b.stop + 1]])
+        back = np.flatnonzero(dt < 0.0)
+        if back.size:
+            return b.start + int(back[0]), np.zeros(0, dtype=np.int64)
+        same = np.flatnonzero(dt == 0.0)
+        if same.size:
+            repeats.append(same + b.start)
+    return -1, np.concatenate(repeats) if repeats else np.zeros(0, dtype=np.int64)
 
 
 def _gather(
