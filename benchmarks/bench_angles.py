@@ -121,11 +121,16 @@ def profile_session(path: str) -> None:
         print(f"{stage:8s} wall {w - w0:6.1f} s  cpu {c - c0:6.1f} s  peak memory {peak:6.0f} MB")
         w0, c0 = w, c
 
+    from threedarm_gui.core.aligned_refinement import refined_config
+
     session = read_session(path)
     lap("read")
     side = str(session.meta.get("side", "right"))
-    res = process_session(session.streams, TrackerConfig(side=side))
+    cfg, _ = refined_config(session.streams, TrackerConfig(side=side))
+    lap("refine")  # the still-pose calibration refined from the elbow, as the commands do
+    res = process_session(session.streams, cfg)
     lap("track")
+    del session  # as the commands do before the angles
     a = joint_angles(res.q_upper, res.q_lower, side)
     lap("angles")
     session_metrics(res.t, a, res.t >= res.t[0] + 10.0, side=side)
