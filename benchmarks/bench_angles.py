@@ -34,6 +34,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core.aligned_refinement import refined_config
 from threedarm_gui.core.imu_calibration import calibrate_imu
 from threedarm_gui.core.joint_angles import ANGLE_COLUMNS, joint_angles
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
@@ -80,7 +81,9 @@ def errors_of(
                         realism=Realism(("imu",)))  # fmt: skip
         cals = {n: calibrate_imu(s) for n, s in simulate(poses).streams.items()}
         streams = corrected_streams(streams, cals)
-    res = process_session(streams, TrackerConfig(side=side))
+    # As `threedarm angles` tracks: the aligned mounting, headings refined from the elbow.
+    tc, _ = refined_config(streams, TrackerConfig(side=side))
+    res = process_session(streams, tc)
     tr = sim.truth.at(res.t)
     est = joint_angles(res.q_upper, res.q_lower, side).as_dict()
     ref = isb_truth(tr, side, lock_deg=AWAY_FROM_LOCK_DEG)
