@@ -285,6 +285,14 @@ def default_jobs() -> int:
 Progress = Callable[[int, int, dict[str, Any]], None]
 
 
+def _one_reader_thread() -> None:
+    """Worker start: the pool already keeps every core busy, so a worker's reader parses in
+    one thread (two per worker would only compete for the same cores)."""
+    from threedarm_gui.storage import session_reader
+
+    session_reader.parallel_parse = False
+
+
 def run_local(
     jobs: list[SessionJob], options: BatchOptions, n_jobs: int
 ) -> Iterator[dict[str, Any]]:
@@ -310,7 +318,8 @@ def run_local(
 
         compile_tracking_kernels()
     ctx = multiprocessing.get_context(method)
-    with ProcessPoolExecutor(max_workers=n_jobs, mp_context=ctx) as pool:
+    init = _one_reader_thread if n_jobs >= (os.cpu_count() or 1) else None
+    with ProcessPoolExecutor(max_workers=n_jobs, mp_context=ctx, initializer=init) as pool:
         futures = {pool.submit(process_one, job, options): job for job in jobs}
         try:
             for fut in as_completed(futures):

@@ -455,12 +455,15 @@ def _gather(
 #: Bodies of at least this many bytes are parsed in two halves at once (two threads: the
 #: compiled scan releases the GIL); about 45 minutes of two sensors at 50 Hz.
 PARALLEL_MIN_BYTES = 32 << 20
+#: Whether large bodies may be parsed in two threads; a process pool that already keeps
+#: every core busy (``threedarm batch --jobs N``) turns it off in its workers.
+parallel_parse = True
 
 
 def _split_point(data: bytes, pos: int) -> int | None:
     """Where the second half of the body starting at ``pos`` begins (just after a newline
     near its middle), or None to parse it in one piece (small, or one CPU)."""
-    if len(data) - pos < PARALLEL_MIN_BYTES or (os.cpu_count() or 1) < 2:
+    if not parallel_parse or len(data) - pos < PARALLEL_MIN_BYTES or (os.cpu_count() or 1) < 2:
         return None
     nl = data.find(b"\n", pos + (len(data) - pos) // 2)
     return nl + 1 if 0 <= nl < len(data) - 1 else None
