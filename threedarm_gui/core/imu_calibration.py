@@ -126,10 +126,15 @@ class ImuCalibration:
             # A correction far from the identity is not a sensor error but a wrong file.
             if np.abs(m - np.eye(3)).max() > 0.2:
                 raise ValueError(f"IMU calibration: {name} is more than 20 % from the identity")
-        return ImuCalibration(
-            am, ab, gm, int(d.get("poses", 0)), float(d.get("acc_rms_m_s2", math.nan)),
-            float(d.get("gyro_rms_deg", math.nan)),
-        )  # fmt: skip
+        try:  # the fit's figures: informative only, but a wrong type is still named
+            poses = int(d.get("poses", 0))
+            acc_rms = float(d.get("acc_rms_m_s2", math.nan))
+            gyro_rms = float(d.get("gyro_rms_deg", math.nan))
+        except (TypeError, ValueError):
+            raise ValueError(
+                "IMU calibration: poses / acc_rms_m_s2 / gyro_rms_deg must be numbers"
+            ) from None
+        return ImuCalibration(am, ab, gm, poses, acc_rms, gyro_rms)
 
 
 @dataclass(frozen=True)
@@ -309,9 +314,10 @@ def calibrate_imu(s: SensorStream) -> ImuCalibration:
     means = np.array([acc[iv.i0 : iv.i1].mean(axis=0) for iv in intervals])
     dirs = means / np.linalg.norm(means, axis=1, keepdims=True)
     # The poses must span the sphere: with the directions in one plane (or near one axis)
-    # a scale or offset along the normal is not observable.
+    # a scale or offset along the normal is not observable. Directions spread evenly over
+    # the sphere give singular values of about sqrt(K / 3) on every axis; refuse below 15 %.
     spread = np.linalg.svd(dirs - dirs.mean(axis=0), compute_uv=False)
-    if spread[-1] < 0.3 * math.sqrt(len(intervals) / 3.0) * 0.5:
+    if spread[-1] < 0.15 * math.sqrt(len(intervals) / 3.0):
         raise ImuCalibrationError(
             "the poses are too alike (gravity seen in too few directions): turn the sensor "
             "to face every way, including upside down"

@@ -5,9 +5,10 @@ Every pose row carries its validity code and the tracker's step flags
 each sensor has been silent, ``live_marks`` says
 
 * how each segment is to be drawn: ``Validity.OK`` (measured), ``REACQUIRING`` (data back,
-  the heading still waits for a magnetometer fix) or ``COASTING`` (no data from its
-  sensor: the segment is carried on by prediction alone, or — when the upper-arm sensor
-  is silent and no pose comes at all — shown where it was last tracked);
+  the heading waits for a magnetometer fix or the filter has not settled since) or
+  ``COASTING`` (no data from its sensor: the segment is carried on by prediction alone,
+  or — when the upper-arm sensor is silent and no pose comes at all — shown where it was
+  last tracked);
 * the status line, e.g. ``forearm sensor: no data for 1.4 s — forearm position estimated``;
 * the uncertain stretches of the plots' time line (``uncertain_spans``).
 
