@@ -23,8 +23,18 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[Any]) -> 
         report.longrepr = f"skipped in CI, where it must run: {reason}"
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    # The longest test first: with the suite spread over the cores (pytest-xdist, work
+    # stealing) it then runs beside the others instead of last and alone.
+    items.sort(key=lambda item: item.get_closest_marker("packaging") is None)
+
+
 def pytest_collection_finish(session: pytest.Session) -> None:
-    # The packaging test's PyInstaller build runs beside the rest of the suite.
+    # In one process, the packaging test's PyInstaller build runs beside the rest of the
+    # suite. Under pytest-xdist every worker collects everything, so there the test starts
+    # the build itself when its worker reaches it (first, see above).
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
     if any(item.get_closest_marker("packaging") for item in session.items):
         from tests import packaging_build
 
