@@ -7,6 +7,8 @@ Sensors aligned, ``threedarm process``'s default tracker (constrained EKF, align
 calibration from the 10 s still pose). Errors in degrees over the samples after the still
 pose: mean of |error|, RMS and max of |error|, pooled over seeds.
 
+Time base: the upper sensor's clock, as in ``bench_accuracy`` (the truth is taken at the
+true instant of each output time; the forearm's clock offset from it stays in the errors).
 Truth: the ISB angles and the inclination come from ``sim.isb_truth`` (elbow chain angles
 and the true elbow position; plane and axial rotation are left out below 20° elevation,
 near their gimbal lock); the clinical planar angles are the same functions applied to
@@ -40,6 +42,7 @@ from threedarm_gui.core.joint_angles import ANGLE_COLUMNS, joint_angles
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
 from threedarm_gui.sim import EFFECTS, MovementSpec, Realism, SensorModel, SimConfig, simulate
 from threedarm_gui.sim.isb_truth import isb_truth
+from threedarm_gui.sim.simulate import ArmSimulator
 from threedarm_gui.storage.imu_calibration_file import corrected_streams
 
 Array = NDArray[np.float64]
@@ -84,7 +87,12 @@ def errors_of(
     # As `threedarm angles` tracks: the aligned mounting, headings refined from the elbow.
     tc, _ = refined_config(streams, TrackerConfig(side=side))
     res = process_session(streams, tc)
-    tr = sim.truth.at(res.t)
+    # The session's time base is the upper sensor's clock (as in bench_accuracy): its own
+    # latency against true time is in no data and changes no angle, range or exposure, so
+    # the truth is taken at the true instant of each output time; the forearm sensor's
+    # offset from the upper one stays in the comparison (the tracker must find it).
+    clock = ArmSimulator(cfg).clocks.get("upper")
+    tr = sim.truth.at(res.t - clock(res.t) if clock is not None else res.t)
     est = joint_angles(res.q_upper, res.q_lower, side).as_dict()
     ref = isb_truth(tr, side, lock_deg=AWAY_FROM_LOCK_DEG)
     planar_ref = joint_angles(tr.q_upper_gb, tr.q_lower_gb, side).as_dict()
