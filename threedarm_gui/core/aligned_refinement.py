@@ -33,6 +33,13 @@ Laidig, Müller & Seel 2017). ``j1``, ``j2`` and φ are fitted together by robus
 squares of ``e(t) = ω_rel(t; φ)·n̂(t)``, ``n = j1 × R_UL(t; φ)·j2``, with the prior on ``j2``
 (the forearm's long axis from the pose) of the swing path.
 
+**Clock lag.** Two BLE links stamp the same instant 10–60 ms apart. The forearm reading at
+upper time ``t`` is the one stamped ``t + τ``; to first order ``R_UL ω_L`` becomes
+``R_UL (ω_L + τ ω̇_L)`` (the forearm's own turn adds ``ω_L × ω_L = 0``) and ``R_UL j2``
+becomes ``R_UL (j2 + τ ω_L × j2)``, so τ joins the fit as a sixth parameter, observable
+whenever the forearm's rate changes. It is the aligned mode's ``lower_time_offset_s`` (the
+swing calibration finds it from the swing instead).
+
 **Upper heading.** In the segment frame the flexion axis is y: with ``v = s2s_U·j1`` the
 turn ``δ = atan2(v_x, v_y)`` about the vertical takes it there (as the swing calibration's
 elbow refinement does), and GB turns with it, so GB's x/y follow the elbow rather than the
@@ -45,7 +52,11 @@ upper strap.
 
 Both segments are still the identity in GB at the pose: the forearm's segment there is
 ``(Rz(Δ − φ) q_ENU_GB Rz(δ)*)* ⊗ Rz(h_L) tilt_L ⊗ (Rz(δ + φ) tilt_L)* = Rz(δ) Rz(h_L − h_U −
-Δ + φ) Rz(−φ) Rz(−δ) = 1``; only the split of Δ into strap and hard iron has changed.
+Δ + φ) Rz(−φ) Rz(−δ) = 1``; only the split of Δ into strap and hard iron has changed. τ is
+set as the calibration's ``lower_time_offset_s``. Each of δ, φ and τ is applied only when
+it is at least twice its standard error (smaller, it is as likely the fit's noise), δ and φ
+also only from ``min_correction_deg`` on, τ only when its standard error is at most
+``max_lag_std_s``.
 
 Batch: :func:`aligned_calibration` (still pose, then this refinement over the session's
 elbow motion); live: :class:`AlignedHeadingRefiner`. When a check fails (too little elbow
@@ -87,6 +98,7 @@ from threedarm_gui.core.swing_calibration.joint_axis import (
     tangent_basis,
     unit,
 )
+from threedarm_gui.core.swing_calibration.joint_centre import MAX_CLOCK_OFFSET_S
 from threedarm_gui.core.swing_calibration.phases import PhaseParams, integrate_gyro
 from threedarm_gui.core.swing_calibration.quality import QualityCheck, at_most
 from threedarm_gui.core.swing_calibration.signals import (
@@ -106,6 +118,8 @@ _Y = np.array([0.0, 1.0, 0.0])
 MAX_FIT_S = 60.0
 #: Correlation time (s) of the fit's residuals assumed for the standard errors.
 COVARIANCE_CORR_S = 1.0
+#: Typical size of the fit's parameters (j1, j2 tangents and φ in rad, τ in s).
+X_SCALE = np.array([0.1, 0.1, 0.1, 0.1, 0.1, 0.01])
 
 
 @dataclass(frozen=True)
@@ -121,6 +135,12 @@ class AlignedHeadingLimits(ElbowAxisLimits):
     #: benchmark's) the fit still found up to 1.4° — a bias of the hinge model, larger than
     #: its own standard errors (0.1–0.8°) — and applying it made the wrist worse.
     min_correction_deg: float = 1.5
+    #: The forearm's clock lag is applied only when pinned down this well (s) and found
+    #: within ±``MAX_CLOCK_OFFSET_S`` (as the swing's estimate).
+    max_lag_std_s: float = 0.004
+    #: A correction (δ, φ or τ) is applied only when it is this many of its standard errors
+    #: from zero: a smaller one is as likely the fit's noise as a real offset.
+    min_significance: float = 2.0
 
 
 #: The aligned mounting's advice: its headings come from how the sensors are strapped on.
@@ -139,12 +159,15 @@ ALIGNED_ADVICE = ElbowCheckAdvice(
 @dataclass(frozen=True)
 class HingeHeadingFit:
     """The joint-axis fit with the relative heading: ``j1_upper``, ``j2_lower`` (3,) unit
-    axes; ``phi_rad`` φ; ``cov`` (5, 5) covariance of the parameters (j1 tangent 2, j2
-    tangent 2, φ); residual and signal RMS (rad/s); ``flexion_range_deg``; ``n`` samples."""
+    axes; ``phi_rad`` φ; ``lag_s`` τ, how much later the forearm sensor stamps the same
+    instant (s, ``BodyCalibration.lower_time_offset_s``); ``cov`` (6, 6) covariance of the
+    parameters (j1 tangent 2, j2 tangent 2, φ in rad, τ in s); residual and signal RMS
+    (rad/s); ``flexion_range_deg``; ``n`` samples."""
 
     j1_upper: Array
     j2_lower: Array
     phi_rad: float
+    lag_s: float
     cov: Array
     residual_rms_rad_s: float
     signal_rms_rad_s: float
@@ -162,11 +185,15 @@ class AlignedHeadingReport(ElbowAxisReport):
     ``relative_heading_deg`` φ (the forearm sensor's turn about the long axis relative to
     the upper one), its standard error ``relative_std_deg``, ``hinge_fit`` the fit
     (None when it could not run) and ``applied``: whether δ and φ were applied (each only
-    from ``min_correction_deg`` on)."""
+    from ``min_correction_deg`` on); ``lower_time_offset_s`` τ with its standard error and
+    ``lag_applied`` (only when pinned down, ``max_lag_std_s``)."""
 
     relative_heading_deg: float = float("nan")
     relative_std_deg: float = float("nan")
     applied: tuple[bool, bool] = (False, False)
+    lower_time_offset_s: float = float("nan")
+    lower_time_offset_std_s: float = float("nan")
+    lag_applied: bool = False
     hinge_fit: HingeHeadingFit | None = None
 
 
@@ -189,7 +216,8 @@ def fit_hinge_heading(
     *,
     huber_rad_s: float = 0.05,
 ) -> HingeHeadingFit:
-    """Fit ``j1``, ``j2`` and the relative heading φ at the pose (see the module doc).
+    """Fit ``j1``, ``j2``, the relative heading φ at the pose and the forearm's clock lag τ
+    (see the module doc).
 
     ``gyr_upper`` / ``gyr_lower`` (N, 3) bias-corrected rad/s on one grid of step ``dt``,
     sample 0 in the pose; ``q_ul0`` (4,) the relative orientation there for φ = 0;
@@ -202,12 +230,18 @@ def fit_hinge_heading(
     u_t = qt.rotate(qt.conjugate(q_wu), np.broadcast_to(unit(up_upper), gyr_upper.shape))
     n_smooth = max(1, round(SMOOTH_S / dt))
     w_u = moving_average(gyr_upper, n_smooth)
-    v_l = qt.rotate(q_ul, moving_average(gyr_lower, n_smooth))  # R_UL(t; 0)·ω_L
+    w_l = moving_average(gyr_lower, n_smooth)
+    v_l = qt.rotate(q_ul, w_l)  # R_UL(t; 0)·ω_L
+    # The forearm's reading at upper time t is the one stamped t + τ: to first order
+    # R_UL ω_L gains τ R_UL ω̇_L (the forearm's own turn ω_L × ω_L vanishes) and the
+    # forearm axis R_UL j2 gains τ R_UL (ω_L × j2).
+    dv_l = qt.rotate(q_ul, np.gradient(w_l, dt, axis=0))
     rate0 = np.linalg.norm(v_l - w_u, axis=1)
     use = rate0 > MIN_RELATIVE_RATE_RAD_S
     if np.count_nonzero(use) < 50:
         raise CalibrationError(f"not enough elbow motion to find the elbow axis: {MOVE_ELBOW}")
     w_u, v_l, u_t, q_use = w_u[use], v_l[use], u_t[use], q_ul[use]
+    dv_l, w_l = dv_l[use], w_l[use]
     j1_0, j2_0 = unit(np.asarray(j1_init, float)), unit(np.asarray(j2_init, float))
     b1, b2 = tangent_basis(j1_0), tangent_basis(j2_0)
     n_corr = max(1, round(0.1 / dt))  # one independent sample per 0.1 s (as joint_axis)
@@ -216,23 +250,28 @@ def fit_hinge_heading(
     def axes(p: Array) -> tuple[Array, Array]:
         return unit(j1_0 + b1 @ p[:2]), unit(j2_0 + b2 @ p[2:4])
 
+    def forearm_axis(j2: Array, p: Array) -> Array:
+        """R_UL(t; φ, τ)·j2 (N, 3), upper-sensor axes."""
+        m = qt.rotate(q_use, j2 + float(p[5]) * np.cross(w_l, j2))
+        return _rotate_about(u_t, float(p[4]), m)
+
     def plane_distance(p: Array) -> Array:
         j1, j2 = axes(p)
-        w_rel = _rotate_about(u_t, float(p[4]), v_l) - w_u
-        m = _rotate_about(u_t, float(p[4]), qt.rotate(q_use, np.broadcast_to(j2, v_l.shape)))
+        w_rel = _rotate_about(u_t, float(p[4]), v_l + float(p[5]) * dv_l) - w_u
+        m = forearm_axis(j2, p)
         n = np.cross(j1, m)
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
         out: Array = np.einsum("ni,ni->n", w_rel, n)
         return out
 
     sqrt_w = np.ones(len(w_u))
-    x = np.zeros(5)
+    x = np.zeros(6)
     for _ in range(3):  # Huber by iteratively reweighted least squares
 
         def residuals(p: Array, sw: Array = sqrt_w) -> Array:
             return np.concatenate([sw * plane_distance(p), prior_w * p[2:4]])
 
-        sol = least_squares(residuals, x, x_scale=0.1)
+        sol = least_squares(residuals, x, x_scale=X_SCALE)
         x = sol.x
         a = np.abs(plane_distance(x))
         sqrt_w = np.sqrt(np.where(a <= huber_rad_s, 1.0, huber_rad_s / np.maximum(a, 1e-12)))
@@ -242,14 +281,14 @@ def fit_hinge_heading(
     # The residuals of smooth movement stay correlated over about a second (model and
     # drift errors, not sensor noise): one independent sample per COVARIANCE_CORR_S.
     n_cov = max(1, round(COVARIANCE_CORR_S / dt))
-    sigma2 = n_cov * float(np.sum(e**2)) / max(len(e) - 5, 1)
+    sigma2 = n_cov * float(np.sum(e**2)) / max(len(e) - 6, 1)
     try:
         cov = sigma2 * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
-        cov = np.full((5, 5), np.inf)
+        cov = np.full((6, 6), np.inf)
     phi = float(x[4])
-    w_rel = _rotate_about(u_t, phi, v_l) - w_u
-    j2_up = _rotate_about(u_t, phi, qt.rotate(q_use, np.broadcast_to(j2, v_l.shape)))
+    w_rel = _rotate_about(u_t, phi, v_l + float(x[5]) * dv_l) - w_u
+    j2_up = forearm_axis(j2, x)
     flex_rate, _ = joint_rates(w_rel, j1, j2_up)
     # Only the samples with motion are kept, so the integrated angle is a lower bound of
     # the range (the slow ends of a movement are left out).
@@ -258,6 +297,7 @@ def fit_hinge_heading(
         j1_upper=j1,
         j2_lower=j2,
         phi_rad=phi,
+        lag_s=float(x[5]),
         cov=cov,
         residual_rms_rad_s=float(np.sqrt(np.mean(e**2))),
         signal_rms_rad_s=float(np.sqrt(np.mean(rate0[use] ** 2))),
@@ -425,9 +465,22 @@ def refine_aligned_on_grid(
     )  # fmt: skip
     if not report.checks.ok:
         return calibration, report
+    report.lower_time_offset_s = fit.lag_s
+    report.lower_time_offset_std_s = math.sqrt(max(float(fit.cov[5, 5]), 0.0))
+    # The grid holds the raw stamps, so τ replaces the calibration's offset (0 from the
+    # still pose); a lag not pinned down is left out rather than refusing the headings.
+    report.lag_applied = (
+        report.lower_time_offset_std_s <= lim.max_lag_std_s
+        and abs(fit.lag_s) <= MAX_CLOCK_OFFSET_S
+        and abs(fit.lag_s) >= lim.min_significance * report.lower_time_offset_std_s
+    )
+    if report.lag_applied:
+        calibration = dataclasses.replace(calibration, lower_time_offset_s=fit.lag_s)
+    k = lim.min_significance
     floor = math.radians(lim.min_correction_deg)
-    delta_used = delta if abs(delta) >= floor else 0.0
-    phi_used = fit.phi_rad if abs(fit.phi_rad) >= floor else 0.0
+    delta_used = delta if abs(delta) >= max(floor, k * std) else 0.0
+    phi_rad, phi_std = fit.phi_rad, math.radians(report.relative_std_deg)
+    phi_used = phi_rad if abs(phi_rad) >= max(floor, k * phi_std) else 0.0
     report.applied = (delta_used != 0.0, phi_used != 0.0)
     if delta_used == 0.0 and phi_used == 0.0:
         return calibration, report
