@@ -256,6 +256,13 @@ def test_a_still_pose_calibration_gets_the_forearm_strap_turn_from_the_elbow(qtb
     cal, report = blocker.args
     assert report["ok"] is True
     assert report["relative_heading_deg"] == pytest.approx(STRAP_DEG, abs=1.0)
+    # No clock offset was simulated: it is reported (near 0) and left out unless significant.
+    assert abs(report["lower_time_offset_ms"]) < 5.0
+    assert cal.lower_time_offset_s == (
+        pytest.approx(report["lower_time_offset_ms"] / 1000.0)
+        if report["applied"]["clock_offset"]
+        else 0.0
+    )
     true_lower = np.asarray(cfg.mounting.lower)
     assert np.degrees(qt.angle_between(cal.lower_sensor_to_segment, true_lower)) < 1.0
     assert cal.method == "aligned" and not ref.active

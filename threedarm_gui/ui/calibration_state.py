@@ -115,9 +115,15 @@ class CalibrationState(QObject):
         deg = abs(report["heading_correction_deg"])
         rel = report.get("relative_heading_deg")
         if rel is not None:  # a still-pose calibration: the forearm sensor turned as well
+            lag = report.get("lower_time_offset_ms")
+            clock = (
+                f" Forearm sensor's clock {lag:+.0f} ms from the upper one's, removed."
+                if lag is not None and report.get("applied", {}).get("clock_offset")
+                else ""
+            )
             self.notice.emit(
                 f"Headings refined from the elbow: {deg:.1f}° correction, forearm sensor "
-                f"{abs(rel):.1f}° more."
+                f"{abs(rel):.1f}° more.{clock}"
             )
         else:
             self.notice.emit(f"Heading refined from the elbow: {deg:.1f}° correction.")

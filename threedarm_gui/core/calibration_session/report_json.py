@@ -44,7 +44,8 @@ def checks_to_json(report: QualityReport) -> list[dict[str, Any]]:
 
 def refinement_to_json(report: ElbowAxisReport) -> dict[str, Any]:
     """The elbow refinement's report (angles in degrees, ``t_anchor_s`` in s); an aligned
-    calibration's also has the forearm sensor's ``relative_heading_deg`` and its std."""
+    calibration's also has the forearm sensor's ``relative_heading_deg`` and its std, and
+    its clock offset ``lower_time_offset_ms`` (forearm stamp − upper stamp) with its std."""
     d: dict[str, Any] = {
         "ok": report.ok,
         "heading_correction_deg": finite_or_none(report.heading_correction_deg),
@@ -56,7 +57,13 @@ def refinement_to_json(report: ElbowAxisReport) -> dict[str, Any]:
     if isinstance(report, AlignedHeadingReport):
         d["relative_heading_deg"] = finite_or_none(report.relative_heading_deg)
         d["relative_std_deg"] = finite_or_none(report.relative_std_deg)
-        d["applied"] = {"heading": report.applied[0], "relative_heading": report.applied[1]}
+        d["lower_time_offset_ms"] = finite_or_none(1000.0 * report.lower_time_offset_s)
+        d["lower_time_offset_std_ms"] = finite_or_none(1000.0 * report.lower_time_offset_std_s)
+        d["applied"] = {
+            "heading": report.applied[0],
+            "relative_heading": report.applied[1],
+            "clock_offset": report.lag_applied,
+        }
     return d
 
 
