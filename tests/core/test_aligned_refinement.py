@@ -143,3 +143,34 @@ def test_refined_config_leaves_given_calibrations_and_per_sensor_filters_alone()
     new, report = refined_config(res.streams, TrackerConfig(**_lengths(cfg)))
     assert report is not None and report.ok
     assert new.calibration is not None and new.calibration.method == "aligned"
+
+
+def test_a_long_session_is_refined_from_its_start_as_from_the_whole(monkeypatch) -> None:
+    # A shift-long session is not resampled whole: the rest and the fit window are found
+    # in its first minutes (HEAD_S, shortened here to keep the test small).
+    import threedarm_gui.core.aligned_refinement as ar
+
+    lower = qt.from_axis_angle([0.0, 0.0, 1.0], math.radians(STRAP_DEG))
+    cfg = SimConfig(
+        movement=MovementSpec(kind="free"), seed=4, duration_s=220.0,
+        mounting=Mounting(lower=tuple(float(v) for v in lower)),  # type: ignore[arg-type]
+    )  # fmt: skip
+    streams = simulate(cfg).streams
+    calls: list[float] = []
+    real = ar.resample_streams
+    monkeypatch.setattr(ar, "resample_streams", lambda s, **kw: calls.append(
+        float(s["upper"].t[-1])) or real(s, **kw))  # fmt: skip
+    monkeypatch.setattr(ar, "HEAD_S", 150.0)
+    cal, report = aligned_calibration(streams, **_lengths(cfg))
+    assert calls and max(calls) < 161.0  # only the head (still pose + 150 s) was resampled
+    monkeypatch.setattr(ar, "HEAD_S", 1e9)
+    cal_all, report_all = aligned_calibration(streams, **_lengths(cfg))
+    assert max(calls) > 210.0  # this time the whole session
+    assert report.ok and report_all.ok and report.applied == report_all.applied == (False, True)
+    assert report.t_anchor == report_all.t_anchor
+    assert report.relative_heading_deg == pytest.approx(report_all.relative_heading_deg, abs=0.05)
+    for a, b in [
+        (cal.lower_sensor_to_segment, cal_all.lower_sensor_to_segment),
+        (cal.upper_sensor_to_segment, cal_all.upper_sensor_to_segment),
+    ]:
+        assert math.degrees(qt.angle_between(a, b)) < 0.05

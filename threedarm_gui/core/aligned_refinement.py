@@ -116,6 +116,10 @@ _Y = np.array([0.0, 1.0, 0.0])
 #: Fit at most this much data after the rest in the pose (s): the relative turn is
 #: integrated from the gyros, whose residual bias and scale error add up.
 MAX_FIT_S = 60.0
+#: The batch refinement first looks this far (s) past the still pose: a rest (and the fit
+#: window after it) found there ending MAX_FIT_S before the cut is the one the whole
+#: session gives, far from where the cut could change the motion detection.
+HEAD_S = 300.0
 #: Correlation time (s) of the fit's residuals assumed for the standard errors.
 COVARIANCE_CORR_S = 1.0
 #: Typical size of the fit's parameters (j1, j2 tangents and φ in rad, τ in s).
@@ -502,8 +506,37 @@ def refine_aligned_heading(
     the upper arm changes direction. Returns the refined calibration and the report; when
     a check fails the calibration is returned unchanged and ``report.reason`` says why.
     """
-    grid = resample_streams(streams, with_mag=False)  # the refinement uses no magnetometer
+    # The fit uses the rest in the pose nearest to t_from and at most MAX_FIT_S after it:
+    # look for it in the session's start first (a shift's session would otherwise be
+    # resampled whole), and in the whole session only when it is not there.
+    head_end = t_from + HEAD_S
+    if any(float(st.t[-1]) > head_end for st in streams.values() if len(st)):
+        head = {name: _until(st, head_end) for name, st in streams.items()}
+        grid = resample_streams(head, with_mag=False)  # the refinement uses no magnetometer
+        cal, report = refine_aligned_on_grid(calibration, grid, t_from, limits, phase_params)
+        if _decided_in(report, head_end):
+            return cal, report
+    grid = resample_streams(streams, with_mag=False)
     return refine_aligned_on_grid(calibration, grid, t_from, limits, phase_params)
+
+
+def _decided_in(report: AlignedHeadingReport, head_end: float) -> bool:
+    """The refinement on the samples before ``head_end`` (s) is the whole session's: its
+    rest and the fit window after it end at least MAX_FIT_S before the cut (a later rest
+    would be farther from the still pose than the one found)."""
+    if not math.isfinite(report.t_anchor):
+        return False
+    rest_s = report.checks.by_name("elbow_anchor").measured
+    return report.t_anchor + rest_s + 2 * MAX_FIT_S <= head_end
+
+
+def _until(stream: SensorStream, t_end: float) -> SensorStream:
+    """The samples of ``stream`` stamped before ``t_end`` (s)."""
+    n = int(np.searchsorted(stream.t, t_end, side="left"))
+    return SensorStream(
+        stream.t[:n], stream.acc[:n], stream.gyr[:n], stream.mag[:n],
+        {k: v[:n] for k, v in stream.extra.items()},
+    )  # fmt: skip
 
 
 def aligned_calibration(
