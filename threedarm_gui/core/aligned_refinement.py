@@ -59,7 +59,8 @@ also only from ``min_correction_deg`` on, τ only when its standard error is at 
 ``max_lag_std_s``.
 
 Batch: :func:`aligned_calibration` (still pose, then this refinement over the session's
-elbow motion); live: :class:`AlignedHeadingRefiner`. When a check fails (too little elbow
+elbow motion: the rest nearest the still pose and the minute after it, looked for in the
+first ``HEAD_S`` first); live: :class:`AlignedHeadingRefiner`. When a check fails (too little elbow
 motion, too little upper-arm tilt while the elbow moved, a fit that does not explain the
 data, a gap before enough motion) the still-pose calibration is kept and the report says
 why.
