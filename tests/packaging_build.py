@@ -5,6 +5,7 @@ then waits for it and checks its result."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -62,6 +63,8 @@ def start() -> Build | None:
                     str(ROOT / "packaging" / "threedarm.spec"),
                 ],
                 cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                # Background work: the tests that check time stamps get the CPU first.
+                preexec_fn=lambda: os.nice(10),
             )  # fmt: skip
         _build = Build(folder, proc, time.monotonic())
     return _build

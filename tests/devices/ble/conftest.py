@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import fcntl
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -16,8 +18,13 @@ def bluez(tmp_path: Path) -> Iterator[MockBluez]:
     reason = missing_requirements()
     if reason:
         pytest.skip(reason)
-    mock = MockBluez(tmp_path)
-    try:
-        yield mock
-    finally:
-        mock.close()
+    # One mocked BlueZ at a time across the suite's worker processes: these tests check
+    # time stamps to a sample period, and two recorders with their buses and mocks at once
+    # starve each other on a small machine (a 49 ms stall was seen with two workers).
+    with open(Path(tempfile.gettempdir()) / "threedarm-tests-bluez.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        mock = MockBluez(tmp_path)
+        try:
+            yield mock
+        finally:
+            mock.close()
