@@ -107,10 +107,7 @@ def _swing_end_s(streams: dict[str, SensorStream], t0: float) -> float:
     from threedarm_gui.core.swing_calibration import CalibrationError, detect_phases
     from threedarm_gui.core.swing_calibration.signals import resample_streams
 
-    head = {}
-    for name, s in streams.items():
-        n = int(np.searchsorted(s.t, t0 + SWING_SEARCH_S))
-        head[name] = SensorStream(s.t[:n], s.acc[:n], s.gyr[:n], s.mag[:n])
+    head = {name: s.until(t0 + SWING_SEARCH_S) for name, s in streams.items()}
     try:
         return float(detect_phases(resample_streams(head)).t_swing_end)
     except (CalibrationError, ValueError):

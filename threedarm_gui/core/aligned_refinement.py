@@ -484,8 +484,8 @@ def refine_aligned_on_grid(
     k = lim.min_significance
     floor = math.radians(lim.min_correction_deg)
     delta_used = delta if abs(delta) >= max(floor, k * std) else 0.0
-    phi_rad, phi_std = fit.phi_rad, math.radians(report.relative_std_deg)
-    phi_used = phi_rad if abs(phi_rad) >= max(floor, k * phi_std) else 0.0
+    phi_std = math.sqrt(max(float(fit.cov[4, 4]), 0.0))
+    phi_used = fit.phi_rad if abs(fit.phi_rad) >= max(floor, k * phi_std) else 0.0
     report.applied = (delta_used != 0.0, phi_used != 0.0)
     if delta_used == 0.0 and phi_used == 0.0:
         return calibration, report
@@ -512,7 +512,7 @@ def refine_aligned_heading(
     # resampled whole), and in the whole session only when it is not there.
     head_end = t_from + HEAD_S
     if any(float(st.t[-1]) > head_end for st in streams.values() if len(st)):
-        head = {name: _until(st, head_end) for name, st in streams.items()}
+        head = {name: st.until(head_end) for name, st in streams.items()}
         grid = resample_streams(head, with_mag=False)  # the refinement uses no magnetometer
         cal, report = refine_aligned_on_grid(calibration, grid, t_from, limits, phase_params)
         if _decided_in(report, head_end):
@@ -529,15 +529,6 @@ def _decided_in(report: AlignedHeadingReport, head_end: float) -> bool:
         return False
     rest_s = report.checks.by_name("elbow_anchor").measured
     return report.t_anchor + rest_s + 2 * MAX_FIT_S <= head_end
-
-
-def _until(stream: SensorStream, t_end: float) -> SensorStream:
-    """The samples of ``stream`` stamped before ``t_end`` (s)."""
-    n = int(np.searchsorted(stream.t, t_end, side="left"))
-    return SensorStream(
-        stream.t[:n], stream.acc[:n], stream.gyr[:n], stream.mag[:n],
-        {k: v[:n] for k, v in stream.extra.items()},
-    )  # fmt: skip
 
 
 def aligned_calibration(

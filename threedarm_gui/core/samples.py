@@ -53,6 +53,14 @@ class SensorStream:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    def until(self, t_end: float) -> SensorStream:
+        """The samples stamped before ``t_end`` (s), as views (e.g. a session's start)."""
+        n = int(np.searchsorted(self.t, t_end, side="left"))
+        return SensorStream(
+            self.t[:n], self.acc[:n], self.gyr[:n], self.mag[:n],
+            {k: v[:n] for k, v in self.extra.items()},
+        )  # fmt: skip
+
     @staticmethod
     def from_samples(samples: list[ImuSample]) -> SensorStream:
         """Stack samples (of one sensor, in time order) into arrays."""
