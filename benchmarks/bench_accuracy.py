@@ -48,11 +48,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from reference_pipeline import reference_track
 
-from threedarm_gui.core.aligned_refinement import refined_config
 from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.imu_calibration import ImuCalibration, calibrate_imu
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
 from threedarm_gui.core.swing_calibration import SENSOR_TO_JOINT_M, calibrate_swing
+from threedarm_gui.core.tracking_setup import tracking_setup
 from threedarm_gui.sim import (
     EFFECTS,
     ArmSimulator,
@@ -221,7 +221,7 @@ def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False)
     cals = imu_calibration_of(effects, seed) if calibrated else {}
     res = replace(res, streams=corrected_streams(res.streams, cals))
     lengths = {"upper_length_m": cfg.upper_length_m, "lower_length_m": cfg.lower_length_m}
-    tc, _ = refined_config(res.streams, TrackerConfig(**lengths, side=cfg.side))
+    tc = tracking_setup(res.streams, TrackerConfig(**lengths, side=cfg.side), set(cals)).config
     out = process_session(res.streams, tc)
     aligned = _errors(sim, res, out.t, out.elbow, out.wrist)
     gaps = None
@@ -243,6 +243,7 @@ def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False)
         c = cal.calibration
         tc = TrackerConfig(upper_length_m=c.upper_length_m, lower_length_m=c.lower_length_m,
                            side=cfg.side, calibration=c)  # fmt: skip
+        tc = tracking_setup(res.streams, tc, set(cals)).config  # as `process --calibration swing`
         o = process_session(res.streams, tc)
         swing = _errors(sim, res, o.t, o.elbow, o.wrist)
         length_err = (
@@ -353,7 +354,7 @@ def errors(cfg: SimConfig, filt: str) -> tuple[np.ndarray, np.ndarray]:
     name, params = VARIANTS.get(filt, (filt, ArmEkfParams()))
     tc = TrackerConfig(upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m,
                        side=cfg.side, filter=name, ekf=params)  # fmt: skip
-    tc, _ = refined_config(res.streams, tc)  # aligned mode as `threedarm process` runs it
+    tc = tracking_setup(res.streams, tc).config  # aligned mode as `threedarm process` runs it
     out = process_session(res.streams, tc)
     truth = res.truth.at(out.t)
     sel = out.t >= out.t[0] + cfg.movement.still_s

@@ -36,10 +36,10 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from threedarm_gui.core.aligned_refinement import refined_config
 from threedarm_gui.core.imu_calibration import calibrate_imu
 from threedarm_gui.core.joint_angles import ANGLE_COLUMNS, joint_angles
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
+from threedarm_gui.core.tracking_setup import tracking_setup
 from threedarm_gui.sim import EFFECTS, MovementSpec, Realism, SensorModel, SimConfig, simulate
 from threedarm_gui.sim.isb_truth import isb_truth
 from threedarm_gui.sim.simulate import ArmSimulator
@@ -79,13 +79,15 @@ def errors_of(
     sim = simulate(cfg)
     assert sim.truth is not None
     streams = sim.streams
+    cals = {}
     if MODES[mode][2]:
         poses = replace(cfg, movement=MovementSpec(kind="imu_poses"), duration_s=None,
                         realism=Realism(("imu",)))  # fmt: skip
         cals = {n: calibrate_imu(s) for n, s in simulate(poses).streams.items()}
         streams = corrected_streams(streams, cals)
-    # As `threedarm angles` tracks: the aligned mounting, headings refined from the elbow.
-    tc, _ = refined_config(streams, TrackerConfig(side=side))
+    # As `threedarm angles` tracks: the aligned mounting, headings refined from the elbow,
+    # gyros self-calibrated.
+    tc = tracking_setup(streams, TrackerConfig(side=side), set(cals)).config
     res = process_session(streams, tc)
     # The session's time base is the upper sensor's clock (as in bench_accuracy): its own
     # latency against true time is in no data and changes no angle, range or exposure, so
@@ -147,13 +149,13 @@ def profile_session(path: str) -> None:
         print(f"{stage:8s} wall {w - w0:6.1f} s  cpu {c - c0:6.1f} s  peak memory {peak:6.0f} MB")
         w0, c0 = w, c
 
-    from threedarm_gui.core.aligned_refinement import refined_config
+    from threedarm_gui.core.tracking_setup import tracking_setup
 
     session = read_session(path)
     lap("read")
     side = str(session.meta.get("side", "right"))
-    cfg, _ = refined_config(session.streams, TrackerConfig(side=side))
-    lap("refine")  # the still-pose calibration refined from the elbow, as the commands do
+    cfg = tracking_setup(session.streams, TrackerConfig(side=side)).config
+    lap("refine")  # refined from the elbow, gyros self-calibrated, as the commands do
     res = process_session(session.streams, cfg)
     lap("track")
     del session  # as the commands do before the angles

@@ -14,7 +14,6 @@ from numpy.typing import NDArray
 from threedarm_gui import __version__
 from threedarm_gui.cli.errors import UserError
 from threedarm_gui.core import pose_layout, validity
-from threedarm_gui.core.aligned_refinement import refined_config
 from threedarm_gui.core.calibration_session.report_json import refinement_to_json
 from threedarm_gui.core.pipeline import FILTERS, ProcessResult, process_session
 from threedarm_gui.core.session_config import (
@@ -24,6 +23,7 @@ from threedarm_gui.core.session_config import (
     tracker_config_from_session,
 )
 from threedarm_gui.core.still_pose import StillPoseError
+from threedarm_gui.core.tracking_setup import tracking_setup
 
 if TYPE_CHECKING:
     from threedarm_gui.storage import Session
@@ -115,7 +115,7 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
     from threedarm_gui.storage import read_session
 
     session = read_session(args.session)
-    session = _with_imu_calibration(session, getattr(args, "imu_calibration", None))
+    session, imu_calibrated = _with_imu_calibration(session, getattr(args, "imu_calibration", None))
     meta = session.meta
     need = args.calibration == "aligned"
     try:
@@ -161,10 +161,13 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
             still_s=args.still,
             lengths_required=need,
         )
-        cfg, refinement = refined_config(session.streams, cfg)
-        result = process_session(session.streams, cfg)
+        setup = tracking_setup(session.streams, cfg, imu_calibrated)
+        refinement, gyro = setup.heading, setup.gyro
+        result = process_session(session.streams, setup.config)
     except (SessionConfigError, StillPoseError) as exc:
         raise UserError(f"{args.session}: {exc}") from None
+    if gyro is not None:
+        result.gyro_self_calibration = gyro.to_json()
     if refinement is not None:
         result.heading_refinement = refinement_to_json(refinement)
         if not refinement.ok:  # the still-pose calibration, as before the refinement
@@ -172,9 +175,9 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
     return session, result, doubtful
 
 
-def _with_imu_calibration(session: Session, path: Path | None) -> Session:
+def _with_imu_calibration(session: Session, path: Path | None) -> tuple[Session, set[str]]:
     """``session`` with its samples corrected by the IMU calibration of ``path`` or, when
-    None, of the sidecar (unchanged when there is neither)."""
+    None, of the sidecar (unchanged when there is neither), and the corrected sensors."""
     from dataclasses import replace
 
     from threedarm_gui.storage.imu_calibration_file import (
@@ -188,8 +191,8 @@ def _with_imu_calibration(session: Session, path: Path | None) -> Session:
     else:
         cals = sidecar_imu_calibration(session.meta, session.path.with_suffix(".json"))
     if not cals:
-        return session
-    return replace(session, streams=corrected_streams(session.streams, cals))
+        return session, set()
+    return replace(session, streams=corrected_streams(session.streams, cals)), set(cals)
 
 
 def _warn(line: str) -> None:
@@ -225,4 +228,6 @@ def write_result(
     }
     if r.heading_refinement is not None:
         meta["heading_refinement"] = r.heading_refinement
+    if r.gyro_self_calibration is not None:
+        meta["gyro_self_calibration"] = r.gyro_self_calibration
     atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=2) + "\n")

@@ -516,11 +516,19 @@ def _segment_frame(
     acc: Array, gyr: Array, mag: V3, calib: Array, aux: Array, k: int
 ) -> tuple[V3, V3, V3]:
     """Stage: sensor ``k``'s raw readings in its segment frame: specific force (m/s²), rate
-    without the gyro bias (rad/s) and field without the hard iron (µT)."""
+    without the gyro bias and with the gyro's scale correction (rad/s) and field without the
+    hard iron (µT)."""
     s2s = _load4(calib, Calib.S2S_U if k == 0 else Calib.S2S_L)
     bias = _load3(calib, Calib.BIAS_U if k == 0 else Calib.BIAS_L)
     f = q_rotate(s2s, (acc[0], acc[1], acc[2]))
-    w = q_rotate(s2s, v_sub((gyr[0], gyr[1], gyr[2]), bias))
+    g = v_sub((gyr[0], gyr[1], gyr[2]), bias)
+    o = Calib.GYRO_M + 9 * k  # the gyro's scale and cross-axis correction
+    g = (
+        calib[o] * g[0] + calib[o + 1] * g[1] + calib[o + 2] * g[2],
+        calib[o + 3] * g[0] + calib[o + 4] * g[1] + calib[o + 5] * g[2],
+        calib[o + 6] * g[0] + calib[o + 7] * g[1] + calib[o + 8] * g[2],
+    )
+    w = q_rotate(s2s, g)
     m = q_rotate(s2s, v_sub(mag, _load3(aux, Aux.HARD_IRON + 3 * k)))
     return f, w, m
 
@@ -1085,6 +1093,8 @@ def calibration_vector(calib: object) -> Array:
     v[Calib.S2S_L : Calib.S2S_L + 4] = calib.lower_sensor_to_segment
     v[Calib.BIAS_U : Calib.BIAS_U + 3] = calib.gyro_bias_upper_rad_s
     v[Calib.BIAS_L : Calib.BIAS_L + 3] = calib.gyro_bias_lower_rad_s
+    v[Calib.GYRO_M : Calib.GYRO_M + 9] = calib.gyro_matrix("upper").reshape(9)
+    v[Calib.GYRO_M + 9 : Calib.GYRO_M + 18] = calib.gyro_matrix("lower").reshape(9)
     v[Calib.R_U : Calib.R_U + 3] = calib.upper_offset
     v[Calib.R_L : Calib.R_L + 3] = calib.lower_offset
     v[Calib.ELBOW : Calib.ELBOW + 3] = (0.0, 0.0, -calib.upper_length_m)

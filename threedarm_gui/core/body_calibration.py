@@ -12,6 +12,12 @@ sensor's position in its segment frame relative to the segment's proximal joint 
 for the upper arm, elbow for the forearm), in metres; by default each sensor sits at the
 distal end, ``(0, 0, −length)``.
 
+Gyroscopes: ``gyro_matrix_upper`` / ``gyro_matrix_lower`` (3, 3) correct each sensor's
+scale and cross-axis errors, ``ω = M (gyro − bias)`` in sensor axes (rad/s); None is the
+identity. They come from the session's own magnetometer
+(:mod:`threedarm_gui.core.gyro_self_calibration`) and are a property of the sensor, not of
+the mounting.
+
 Clocks: ``lower_time_offset_s`` is how much later the forearm sensor stamps the same
 instant than the upper sensor (forearm stamp − upper stamp, s; each BLE link adds its own
 latency). The tracker subtracts it from the forearm's time stamps before pairing, so its
@@ -38,6 +44,7 @@ _STILL_KEYS = (
     "still_force_lower_m_s2",
     "still_field_lower_uT",
 )
+_GYRO_KEYS = ("gyro_matrix_upper", "gyro_matrix_lower")
 
 
 def _vec(values: Any, n: int, name: str) -> Array:
@@ -45,6 +52,11 @@ def _vec(values: Any, n: int, name: str) -> Array:
     if a.shape != (n,) or not np.all(np.isfinite(a)):
         raise ValueError(f"calibration field {name} needs {n} finite numbers, got {values!r}")
     return a
+
+
+def _matrix(values: Any, name: str) -> Array | None:
+    """A 3 × 3 matrix from its rows (None stays None)."""
+    return None if values is None else _vec(values, 9, name).reshape(3, 3)
 
 
 @dataclass(frozen=True)
@@ -79,6 +91,9 @@ class BodyCalibration:
     still_field_lower_uT: Array | None = None
     #: Forearm time stamp − upper time stamp of the same instant, s (see module doc).
     lower_time_offset_s: float = 0.0
+    #: Gyro scale and cross-axis corrections (3, 3), ``ω = M (gyro − bias)``; None: identity.
+    gyro_matrix_upper: Array | None = None
+    gyro_matrix_lower: Array | None = None
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
@@ -87,10 +102,19 @@ class BodyCalibration:
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0.0:
                 raise ValueError(f"{name} must be a positive length in metres, got {v!r}")
+        for name in _GYRO_KEYS:
+            m = getattr(self, name)
+            if m is not None and (np.shape(m) != (3, 3) or not np.all(np.isfinite(m))):
+                raise ValueError(f"{name} must be a finite 3 × 3 matrix, got {m!r}")
         if not math.isfinite(float(self.lower_time_offset_s)):
             raise ValueError(
                 f"lower_time_offset_s must be finite, got {self.lower_time_offset_s!r}"
             )
+
+    def gyro_matrix(self, sensor: str) -> Array:
+        """The gyro correction (3, 3) of ``sensor`` (``upper`` or ``lower``), identity if none."""
+        m = getattr(self, f"gyro_matrix_{sensor}")
+        return np.eye(3) if m is None else np.asarray(m, dtype=np.float64)
 
     @property
     def upper_offset(self) -> Array:
@@ -127,6 +151,10 @@ class BodyCalibration:
             val = getattr(self, key)
             if val is not None:
                 d[key] = [float(v) for v in val]
+        for key in _GYRO_KEYS:  # rows of the matrix
+            val = getattr(self, key)
+            if val is not None:
+                d[key] = [[float(v) for v in row] for row in np.asarray(val)]
         for sensor in ("upper", "lower"):
             norm = float(getattr(self, f"mag_norm_{sensor}_uT"))
             if math.isfinite(norm):
@@ -166,6 +194,7 @@ class BodyCalibration:
                 # Absent in calibrations saved before the clock offset was kept: none.
                 lower_time_offset_s=float(d.get("lower_time_offset_s", 0.0)),
                 **{k: None if d.get(k) is None else _vec(d[k], 3, k) for k in _STILL_KEYS},
+                **{k: _matrix(d.get(k), k) for k in _GYRO_KEYS},
             )
         except KeyError as exc:
             raise ValueError(f"calibration is missing the field {exc.args[0]!r}") from None

@@ -97,6 +97,7 @@ class Calib(Blocks):
     STILL_F = 6  # still-pose mean specific force, m/s², sensor axes, U then L
     STILL_M = 6  # still-pose mean field, µT, sensor axes, U then L
     HAS_STILL = 1  # whether STILL_F / STILL_M are known
+    GYRO_M = 18  # gyro scale / cross-axis matrices, row-major, U then L: ω = M (gyro − bias)
 
 
 N_CALIB = total(Calib)

@@ -143,6 +143,8 @@ class ProcessResult:
     outlier: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
     #: Aligned mode, batch: the elbow refinement's JSON report (``report_json``), if it ran.
     heading_refinement: dict[str, Any] | None = None
+    #: The gyro self-calibration's report (JSON-ready), when it ran.
+    gyro_self_calibration: dict[str, Any] | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -577,7 +579,8 @@ def _per_sensor_states(
         (ps.gyr_l, ps.acc_l, ps.mag_l, calib.gyro_bias_lower_rad_s, calib.lower_sensor_to_segment),
     )
     for k, (gyr, acc, mag, bias, s2s) in enumerate(sensors):
-        q_es = make_filter(config.filter, 1.0 / rate_hz, True).run(gyr - bias, acc, mag)
+        rate = (gyr - bias) @ calib.gyro_matrix(("upper", "lower")[k]).T
+        q_es = make_filter(config.filter, 1.0 / rate_hz, True).run(rate, acc, mag)
         if calib.method == "aligned" and config.calibration is None:
             ref = qt.average(q_es[settled] if settled.any() else q_es[still])
             q = qt.multiply(qt.conjugate(ref), q_es)

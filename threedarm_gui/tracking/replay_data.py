@@ -16,8 +16,8 @@ from numpy.typing import NDArray
 
 from threedarm_gui.core import pipeline
 from threedarm_gui.core import pose_layout as col
-from threedarm_gui.core.aligned_refinement import refined_config
 from threedarm_gui.core.session_config import calibration_from_meta, tracker_config_from_session
+from threedarm_gui.core.tracking_setup import tracking_setup
 from threedarm_gui.core.validity import sample_validity
 from threedarm_gui.tracking.columns import RAW_COLUMNS
 from threedarm_gui.tracking.gap_breaks import with_gap_breaks
@@ -73,12 +73,11 @@ def process_file(path: Path, filter_name: str) -> ReplayData:
     cfg = tracker_config_from_session(
         meta, filter_name=filter_name, calibration=calibration_from_meta(meta)
     )
-    # As `threedarm process`: the sidecar's sensor corrections, the heading refinement.
-    streams = corrected_streams(
-        session.streams, sidecar_imu_calibration(meta, Path(path).with_suffix(".json"))
-    )
-    cfg, _ = refined_config(streams, cfg)
-    res = pipeline.process_session(streams, cfg)
+    # As `threedarm process`: the sidecar's sensor corrections, the heading refinement, the
+    # gyro self-calibration.
+    cals = sidecar_imu_calibration(meta, Path(path).with_suffix(".json"))
+    streams = corrected_streams(session.streams, cals)
+    res = pipeline.process_session(streams, tracking_setup(streams, cfg, set(cals)).config)
     codes = sample_validity(res.step_flags, res.outlier)
     poses = col.live_table(res, codes)  # no arrival time in a file: 0
     raw = {

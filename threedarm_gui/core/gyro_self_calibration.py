@@ -1,0 +1,327 @@
+"""Gyroscope scale and cross-axis errors, found from a session's own magnetometer.
+
+A MEMS gyro reads ``g = T ω + b`` with a scale and cross-axis matrix ``T`` a few percent
+from the identity (MPU-9250 datasheet: sensitivity ±3 %, cross-axis ±2 %). The still pose
+removes ``b`` but cannot see ``T``, and a 3 % scale error turns into degrees of orientation
+error within one arm movement. The magnetometer sees the same rotation: in a uniform field
+the field in sensor axes, minus the sensor's own hard iron ``h``, turns with the body rate,
+
+    d(m − h)/dt = (m − h) × ω,      ω = M (g − b),   M = T⁻¹,
+
+so over a short window ``[s, e]`` of a moving sensor (trapezoid rule on the samples)
+
+    m(e) − m(s) = Σᵢ Δtᵢ (m̄ᵢ − h) × (M w̄ᵢ),    w = g − b,
+
+which is linear in ``M`` for a given ``h`` and linear in ``h`` for a given ``M``: both are
+found by alternating least squares over every window with rotation. The windows are
+integrals, so no noisy derivative of the field is taken.
+
+Applied only when the data says so (each sensor on its own):
+
+* the field is uniform where the sensor went: the spread of ``|m̄ − h|`` over the windows
+  is at most ``max_norm_ratio`` times what the magnetometer's own noise in the still pose
+  gives it (σ/√2 per axis for the mean of two samples; a magnetised object nearby bends the
+  field along the path, and the model then takes the field's change for a rotation);
+* the correction is significant: χ² of ``M − I`` against its standard errors, from a
+  jackknife over time blocks (it holds the errors that are correlated in time) and the
+  model's own error (``MODEL_ERROR``), at least
+  the 1 % point of χ² with 9 degrees of freedom (on sensors without scale errors a fit of
+  ``M − I`` within its errors would only add noise);
+* the correction is plausible: no entry of ``M − I`` beyond ``max_deviation``.
+
+The fit uses the first ``FIT_S`` seconds after the still pose (a shift's session is not
+read whole). A magnetometer with soft-iron or scale errors of its own makes ``|m − h|``
+vary as it turns and fails the uniformity check: the gyros are then left as they are.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Collection
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.samples import SensorStream
+
+Array = NDArray[np.float64]
+
+SENSORS = ("upper", "lower")
+#: Seconds after the still pose the fit looks at.
+FIT_S = 300.0
+#: The 1 % point of χ² with 9 degrees of freedom.
+CHI2_9_P01 = 21.666
+#: Error of the fit's model (fraction) that the jackknife cannot see, since every block has
+#: it: on synthetic turns of up to 4.5 rad/s at 100 Hz (``tests/core``) the fit was up to
+#: 0.2 % off where its jackknife said 0.1 %. Added to the standard errors of the χ² test.
+MODEL_ERROR = 0.002
+#: The AK8963's resolution (µT per count): the least noise a magnetometer reading has.
+MAG_RESOLUTION_UT = 0.15
+
+
+@dataclass(frozen=True)
+class GyroScaleLimits:
+    """``window_s``: length of each window (s); ``min_rate_rad_s``: the least mean rate of a
+    window that is used; ``min_windows``: the least number of such windows; ``blocks``:
+    time blocks of the jackknife; ``max_norm_ratio``, ``min_chi2``, ``max_deviation``: the
+    checks of the module doc; ``iterations``: alternating least-squares rounds."""
+
+    window_s: float = 0.1
+    min_rate_rad_s: float = math.radians(20.0)
+    min_windows: int = 200
+    blocks: int = 8
+    max_norm_ratio: float = 1.5
+    min_chi2: float = CHI2_9_P01
+    max_deviation: float = 0.10
+    iterations: int = 6
+
+
+@dataclass
+class GyroScaleFit:
+    """One sensor's result: ``matrix`` ``M`` (3, 3) with standard errors ``std`` (3, 3),
+    ``hard_iron_ut`` (3,), ``chi2`` of ``M − I``, ``windows`` used, the spread of the
+    corrected field norm and the still pose's magnetometer noise (µT), ``applied`` and,
+    when not, ``reason``."""
+
+    matrix: Array = field(default_factory=lambda: np.eye(3))
+    std: Array = field(default_factory=lambda: np.full((3, 3), np.nan))
+    hard_iron_ut: Array = field(default_factory=lambda: np.zeros(3))
+    chi2: float = float("nan")
+    windows: int = 0
+    field_norm_std_ut: float = float("nan")
+    noise_ut: float = float("nan")
+    applied: bool = False
+    reason: str = ""
+
+    @property
+    def max_deviation(self) -> float:
+        """Largest entry of ``|M − I|`` (fraction)."""
+        return float(np.max(np.abs(self.matrix - np.eye(3))))
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "applied": self.applied,
+            "windows": self.windows,
+            "max_deviation_pct": _finite(100.0 * self.max_deviation),
+            "chi2": _finite(self.chi2),
+            "field_norm_std_uT": _finite(self.field_norm_std_ut),
+            "still_noise_uT": _finite(self.noise_ut),
+        }
+        if self.applied:
+            d["matrix"] = [[float(v) for v in row] for row in self.matrix]
+        if self.reason:
+            d["reason"] = self.reason
+        return d
+
+
+@dataclass
+class GyroSelfCalibrationReport:
+    """Both sensors' fits (``upper``, ``lower``)."""
+
+    fits: dict[str, GyroScaleFit] = field(default_factory=dict)
+
+    @property
+    def applied(self) -> bool:
+        return any(f.applied for f in self.fits.values())
+
+    def to_json(self) -> dict[str, Any]:
+        return {name: f.to_json() for name, f in self.fits.items()}
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+@dataclass(frozen=True)
+class _Windows:
+    """Per window j: the field change ``dm`` (W, 3) µT, and per sample interval i of it the
+    midpoint field ``mm`` (W, L, 3) µT, rate ``ww`` (W, L, 3) rad/s and length ``dt``
+    (W, L, 1) s."""
+
+    dm: Array
+    mm: Array
+    ww: Array
+    dt: Array
+
+    def __len__(self) -> int:
+        return int(self.dm.shape[0])
+
+    def take(self, idx: NDArray[np.int64]) -> _Windows:
+        return _Windows(self.dm[idx], self.mm[idx], self.ww[idx], self.dt[idx])
+
+
+def _windows(s: SensorStream, t_from: float, t_to: float, bias: Array,
+             lim: GyroScaleLimits) -> _Windows | None:  # fmt: skip
+    """The moving windows of ``s`` between ``t_from`` and ``t_to`` (s); None if too few."""
+    t = np.asarray(s.t, dtype=np.float64)
+    i0, i1 = np.searchsorted(t, [t_from, t_to])
+    if i1 - i0 < 3:
+        return None
+    t = t[i0:i1]
+    w = np.asarray(s.gyr[i0:i1], dtype=np.float64) - bias
+    m = np.asarray(s.mag[i0:i1], dtype=np.float64)
+    dt = np.diff(t)
+    nominal = float(np.median(dt))
+    if not nominal > 0.0:
+        return None
+    n = max(2, round(lim.window_s / nominal))
+    starts = np.arange(0, len(t) - n, n)
+    if starts.size == 0:
+        return None
+    idx = starts[:, None] + np.arange(n + 1)[None, :]  # (W, n + 1) sample indices
+    finite = np.all(np.isfinite(w), axis=1) & np.all(np.isfinite(m), axis=1)
+    h = dt[idx[:, :-1]]
+    ok = np.all(finite[idx], axis=1) & np.all(h < 1.5 * nominal, axis=1)  # no gap, no NaN
+    ok &= np.linalg.norm(np.where(finite[:, None], w, 0.0), axis=1)[idx].mean(axis=1) >= (
+        lim.min_rate_rad_s
+    )
+    idx, h = idx[ok], h[ok]
+    if idx.shape[0] == 0:
+        return None
+    mm = 0.5 * (m[idx[:, 1:]] + m[idx[:, :-1]])
+    ww = 0.5 * (w[idx[:, 1:]] + w[idx[:, :-1]])
+    return _Windows(m[idx[:, -1]] - m[idx[:, 0]], mm, ww, h[..., None])
+
+
+def _skew(v: Array) -> Array:
+    """``[v]×`` (..., 3, 3) of vectors (..., 3)."""
+    z = np.zeros(v.shape[:-1])
+    return np.stack(
+        [np.stack([z, -v[..., 2], v[..., 1]], -1),
+         np.stack([v[..., 2], z, -v[..., 0]], -1),
+         np.stack([-v[..., 1], v[..., 0], z], -1)], -2,
+    )  # fmt: skip
+
+
+def _solve(win: _Windows, iterations: int, a0: Array | None = None) -> tuple[Array, Array]:
+    """``M`` (3, 3) and ``h`` (3,) by alternating linear least squares."""
+    a = np.eye(3).reshape(9) if a0 is None else a0.reshape(9).copy()
+    h = np.zeros(3)
+    dm = win.dm.reshape(-1)
+    for _ in range(iterations):
+        # M given h: Σ Δt [m̄ − h]× (M w̄); (M w̄)_r = Σ_c M[r, c] w̄_c.
+        sk = _skew(win.mm - h) * win.dt[..., None]  # (W, L, 3, 3)
+        g = np.einsum("wlrk,wlc->wrkc", sk, win.ww).reshape(len(win), 3, 9)
+        a = np.linalg.lstsq(g.reshape(-1, 9), dm, rcond=None)[0]
+        # h given M: (m̄ − h) × v = m̄ × v + [v]× h, v = M w̄.
+        v = win.ww @ a.reshape(3, 3).T
+        known = (np.cross(win.mm, v) * win.dt).sum(axis=1).reshape(-1)
+        jh = (_skew(v) * win.dt[..., None]).sum(axis=1).reshape(-1, 3)
+        h = np.linalg.lstsq(jh, dm - known, rcond=None)[0]
+    return a.reshape(3, 3), h
+
+
+def fit_gyro_matrix(
+    stream: SensorStream,
+    bias_rad_s: Array,
+    t_still_end: float,
+    still_s: float,
+    limits: GyroScaleLimits | None = None,
+) -> GyroScaleFit:
+    """Fit ``M`` of one sensor from its samples in the first ``FIT_S`` s after
+    ``t_still_end`` (s); the still pose (the ``still_s`` s before it) gives the
+    magnetometer's noise. ``bias_rad_s`` (3,): the still pose's gyro offset."""
+    lim = limits or GyroScaleLimits()
+    fit = GyroScaleFit()
+    bias = np.asarray(bias_rad_s, dtype=np.float64)
+    t = np.asarray(stream.t)
+    rest = (t >= t_still_end - still_s / 2) & (t < t_still_end)  # the settled half
+    mag_rest = np.asarray(stream.mag)[rest]
+    mag_rest = mag_rest[np.all(np.isfinite(mag_rest), axis=1)]
+    noise = float(np.mean(np.std(mag_rest, axis=0))) if len(mag_rest) >= 10 else math.nan
+    fit.noise_ut = max(noise, MAG_RESOLUTION_UT) if math.isfinite(noise) else math.nan
+    win = _windows(stream, t_still_end, t_still_end + FIT_S, bias, lim)
+    fit.windows = 0 if win is None else len(win)
+    if win is None or len(win) < lim.min_windows or not math.isfinite(fit.noise_ut):
+        fit.reason = (
+            f"too little rotation: {fit.windows} windows of {lim.window_s:g} s above "
+            f"{math.degrees(lim.min_rate_rad_s):.0f} °/s (need {lim.min_windows})"
+            if math.isfinite(fit.noise_ut)
+            else "no still pose to measure the field's noise"
+        )
+        return fit
+    fit.matrix, fit.hard_iron_ut = _solve(win, lim.iterations)
+    blocks = np.array_split(np.arange(len(win)), lim.blocks)
+    jack = np.array([
+        _solve(win.take(np.setdiff1d(np.arange(len(win)), b)), 3, fit.matrix)[0]
+        for b in blocks
+    ])  # fmt: skip
+    k = len(blocks)
+    fit.std = np.sqrt((k - 1) / k * np.sum((jack - jack.mean(axis=0)) ** 2, axis=0))
+    z = (fit.matrix - np.eye(3)) / np.hypot(fit.std, MODEL_ERROR)
+    fit.chi2 = float(np.sum(z**2))
+    norms = np.linalg.norm(win.mm - fit.hard_iron_ut, axis=2)
+    fit.field_norm_std_ut = float(np.std(norms))
+    noise_spread = fit.noise_ut / math.sqrt(2.0)  # of the mean of two samples
+    if fit.field_norm_std_ut > lim.max_norm_ratio * noise_spread:
+        fit.reason = (
+            f"field not uniform where the sensor moved: its norm spreads by "
+            f"{fit.field_norm_std_ut:.2f} µT, noise alone gives {noise_spread:.2f} µT"
+        )
+    elif fit.max_deviation > lim.max_deviation:
+        fit.reason = (
+            f"implausible correction: {100 * fit.max_deviation:.1f} % "
+            f"(a gyro's scale and cross-axis errors are a few %)"
+        )
+    elif fit.chi2 < lim.min_chi2:
+        fit.reason = f"no significant scale error (χ² {fit.chi2:.1f} < {lim.min_chi2:.1f})"
+    else:
+        fit.applied = True
+    return fit
+
+
+def self_calibrate_gyros(
+    calibration: BodyCalibration,
+    streams: dict[str, SensorStream],
+    t_still_end: float,
+    still_s: float = 10.0,
+    limits: GyroScaleLimits | None = None,
+    imu_calibrated: Collection[str] = (),
+) -> tuple[BodyCalibration, GyroSelfCalibrationReport]:
+    """``calibration`` with each sensor's gyro matrix set where its fit passes the checks,
+    and the report. Sensors that already have a matrix keep it (no fit). Sensors in
+    ``imu_calibrated`` (corrected by an IMU calibration) are not fitted: their gyro was
+    calibrated against their own accelerometer, the frame the tracker fuses it with, and a
+    fit to the magnetometer would turn it to the magnetometer's axes, which on a real board
+    (and in the simulator) differ from the accelerometer's by the chips' misalignment."""
+    report = GyroSelfCalibrationReport()
+    changes: dict[str, Any] = {}
+    for sensor in SENSORS:
+        if getattr(calibration, f"gyro_matrix_{sensor}") is not None or sensor not in streams:
+            continue
+        if sensor in imu_calibrated:
+            report.fits[sensor] = GyroScaleFit(reason="the sensor has an IMU calibration")
+            continue
+        bias = getattr(calibration, f"gyro_bias_{sensor}_rad_s")
+        fit = fit_gyro_matrix(streams[sensor], bias, t_still_end, still_s, limits)
+        report.fits[sensor] = fit
+        if fit.applied:
+            changes[f"gyro_matrix_{sensor}"] = fit.matrix
+    if changes:
+        calibration = dataclasses.replace(calibration, **changes)
+    return calibration, report
+
+
+def gyro_corrected_config(
+    streams: dict[str, SensorStream], config: Any, imu_calibrated: Collection[str] = ()
+) -> tuple[Any, GyroSelfCalibrationReport | None]:
+    """Batch: the ``TrackerConfig`` ``config`` (with its calibration: after the aligned
+    refinement or a swing calibration) with the gyro matrices the session's first minutes
+    give (:func:`self_calibrate_gyros`), and the report; ``config`` unchanged and None for
+    the per-sensor comparison filters or when there is no calibration yet."""
+    from threedarm_gui.core.pipeline import STREAMING_FILTERS
+
+    if config.calibration is None or config.filter not in STREAMING_FILTERS:
+        return config, None
+    starts = [float(s.t[0]) for s in streams.values() if len(s)]
+    if not starts:
+        return config, None
+    t_still_end = min(starts) + config.still_s
+    cal, report = self_calibrate_gyros(
+        config.calibration, streams, t_still_end, config.still_s, imu_calibrated=imu_calibrated
+    )
+    return dataclasses.replace(config, calibration=cal), report
