@@ -325,3 +325,88 @@ def gyro_corrected_config(
         config.calibration, streams, t_still_end, config.still_s, imu_calibrated=imu_calibrated
     )
     return dataclasses.replace(config, calibration=cal), report
+
+
+class GyroSelfCalibrator:
+    """Live: :func:`self_calibrate_gyros` on the samples that follow a calibration. Feed it
+    the samples from ``preroll_s`` before the calibration on (the arm still in the pose:
+    they give the magnetometer's noise). Every ``retry_every_s`` of upper-sensor time it fits
+    each sensor not yet decided; a sensor is decided when its matrix is applied, or when
+    its samples cover ``FIT_S`` after the pre-roll (the fit's window in a file too) — then
+    :attr:`done`, :attr:`matrices` the applied ``gyro_matrix_*`` fields, :attr:`report`."""
+
+    def __init__(
+        self,
+        calibration: BodyCalibration,
+        *,
+        preroll_s: float = 2.0,
+        retry_every_s: float = 15.0,
+        imu_calibrated: Collection[str] = (),
+        limits: GyroScaleLimits | None = None,
+    ) -> None:
+        self.calibration = calibration
+        self.preroll_s = preroll_s
+        self.retry_every_s = retry_every_s
+        self.limits = limits
+        self._buf: dict[str, list[tuple[float, tuple[float, ...], tuple[float, ...]]]] = {
+            s: [] for s in SENSORS
+        }
+        self._t0: float | None = None
+        self._t_last_try: float | None = None
+        self.report = GyroSelfCalibrationReport()
+        self.matrices: dict[str, Array] = {}
+        # Nothing to do for a sensor that has a matrix or an IMU calibration.
+        self._open = {
+            s for s in SENSORS
+            if getattr(calibration, f"gyro_matrix_{s}") is None and s not in imu_calibrated
+        }  # fmt: skip
+        self.done = not self._open
+
+    def push_many(self, samples: list[Any]) -> bool:
+        """Buffer ``samples`` (``ImuSample``); may fit (up to about a second). Returns
+        :attr:`done`."""
+        for s in samples:
+            self.push(s)
+        return self.done
+
+    def push(self, sample: Any) -> None:
+        if self.done or sample.sensor not in self._buf:
+            return
+        if self._t0 is None:
+            self._t0 = float(sample.t)
+        t_end = self._t0 + self.preroll_s + FIT_S
+        if sample.t < t_end:
+            self._buf[sample.sensor].append((float(sample.t), sample.gyr, sample.mag))
+        if sample.sensor != SENSORS[0]:
+            return
+        due = self._t_last_try is None or sample.t - self._t_last_try >= self.retry_every_s
+        final = sample.t >= t_end
+        if (due and sample.t - self._t0 >= self.preroll_s + self.retry_every_s) or final:
+            self._t_last_try = float(sample.t)
+            self._attempt(final)
+
+    def _streams(self) -> dict[str, SensorStream]:
+        out = {}
+        for name in self._open:
+            rows = self._buf[name]
+            t = np.array([r[0] for r in rows], dtype=np.float64)
+            gyr = np.array([r[1] for r in rows], dtype=np.float64).reshape(-1, 3)
+            mag = np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 3)
+            out[name] = SensorStream(t, np.zeros_like(gyr), gyr, mag)
+        return out
+
+    def _attempt(self, final: bool) -> None:
+        assert self._t0 is not None
+        t_still_end = self._t0 + self.preroll_s
+        for name, stream in self._streams().items():
+            bias = getattr(self.calibration, f"gyro_bias_{name}_rad_s")
+            # The pre-roll is the rest: the fit's noise window is the settled half of a
+            # still pose twice as long.
+            fit = fit_gyro_matrix(stream, bias, t_still_end, 2 * self.preroll_s, self.limits)
+            self.report.fits[name] = fit
+            if fit.applied:
+                self.matrices[f"gyro_matrix_{name}"] = fit.matrix
+            if fit.applied or final:
+                self._open.discard(name)
+                self._buf[name] = []
+        self.done = not self._open

@@ -4,11 +4,14 @@ quality report, the store it was saved in, and the sidecar of a recording kept i
 Three sources set it: the tracker's own still-pose calibration (``worker.calibrated``),
 the wizard's accepted one (``apply``), and the headings refined from the elbow after a swing
 or a still-pose calibration (``LiveElbowRefinement``, started here, taken over by the
-running tracker without a restart). A calibration is forgotten when new sensors connect.
+running tracker without a restart), and the gyros' scale errors fitted from the
+magnetometer beside that refinement (taken over the same way, kept when the headings are
+refined after them). A calibration is forgotten when new sensors connect.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -20,6 +23,9 @@ from threedarm_gui.storage.calibration_store import CalibrationStore
 from threedarm_gui.tracking.sample_queue import Tracker
 from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement
 from threedarm_gui.ui.live_session import LiveSession
+
+#: Where the quality report keeps the live gyro self-calibration's report.
+GYRO_KEY = "gyro_self_calibration"
 
 TrackerFactoryFor = Callable[[BodyCalibration | None], Callable[[], Tracker]]
 
@@ -45,6 +51,7 @@ class CalibrationState(QObject):
         self.refinement.status_changed.connect(self.progress)
         self.refinement.refined.connect(self._on_heading_refined)
         self.refinement.gave_up.connect(self.notice)
+        self.refinement.gyro_calibrated.connect(self._on_gyro_calibrated)
         live.worker.calibrated.connect(self._on_calibrated)
 
     def forget(self) -> None:
@@ -98,6 +105,7 @@ class CalibrationState(QObject):
     def _on_heading_refined(self, calibration: BodyCalibration, report: dict[str, Any]) -> None:
         quality = dict(self.quality or {})
         quality[REFINEMENT_KEY] = report
+        calibration = self._with_gyro_matrices(calibration)
         # Same sensors, same mounting, better heading: the running tracker takes it over
         # without a restart (a new tracker would need a new still pose and lose the arm).
         self.calibration = calibration
@@ -127,3 +135,31 @@ class CalibrationState(QObject):
             )
         else:
             self.notice.emit(f"Heading refined from the elbow: {deg:.1f}° correction.")
+
+    def _with_gyro_matrices(self, calibration: BodyCalibration) -> BodyCalibration:
+        """``calibration`` with the gyro matrices the current one has and it lacks (the
+        heading refinement started from the calibration before the gyro fit)."""
+        cur = self.calibration
+        if cur is None:
+            return calibration
+        keep = {
+            k: getattr(cur, k) for k in ("gyro_matrix_upper", "gyro_matrix_lower")
+            if getattr(calibration, k) is None and getattr(cur, k) is not None
+        }  # fmt: skip
+        return dataclasses.replace(calibration, **keep) if keep else calibration
+
+    def _on_gyro_calibrated(self, matrices: dict[str, Any], report: dict[str, Any]) -> None:
+        cal = self.calibration
+        if cal is None:
+            return
+        calibration = dataclasses.replace(cal, **matrices)
+        self.calibration = calibration
+        self.quality = {**(self.quality or {}), GYRO_KEY: report}
+        later = None if self._own_still_pose else calibration
+        self.live.update_calibration(calibration, self._factory_for(later))
+        self._sync_sidecar()
+        sizes = ", ".join(
+            f"{'upper arm' if name == 'upper' else 'forearm'} {fit['max_deviation_pct']:.1f} %"
+            for name, fit in report.items() if fit.get("applied")
+        )  # fmt: skip
+        self.notice.emit(f"Gyro scale errors found from the magnetometer and removed: {sizes}.")

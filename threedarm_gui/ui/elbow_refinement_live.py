@@ -4,8 +4,11 @@ A swing cannot see its plane turned about the vertical; elbow flexion during the
 that follows can (:class:`~threedarm_gui.core.swing_calibration.ElbowAxisRefiner`). In the
 aligned mode the still pose cannot tell a strap turned about the arm from a magnetic offset;
 the elbow's hinge can (:class:`~threedarm_gui.core.aligned_refinement.AlignedHeadingRefiner`,
-started when the tracker's still pose has calibrated it). This
-module runs that refiner on the live samples of a :class:`~threedarm_gui.ui.live_session.
+started when the tracker's still pose has calibrated it). Beside it, the
+gyros' scale errors are fitted from the magnetometer
+(:class:`~threedarm_gui.core.gyro_self_calibration.GyroSelfCalibrator`, as ``threedarm
+process`` does for a file). This
+module runs them on the live samples of a :class:`~threedarm_gui.ui.live_session.
 LiveSession` and hands the refined calibration back to the main window.
 
 Threads: the listener only appends each sample to a list (loop / UI thread, no work). A
@@ -29,6 +32,7 @@ from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.calibration_session.report_json import (
     refinement_to_json,
 )
+from threedarm_gui.core.gyro_self_calibration import GyroSelfCalibrator
 from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.core.swing_calibration import (
     ElbowAxisRefiner,
@@ -52,7 +56,9 @@ class LiveElbowRefinement(QObject):
 
     Signals: ``status_changed(str)`` (the message for the user, when it changes),
     ``refined(BodyCalibration, dict)`` (the refined calibration and its JSON report),
-    ``gave_up(str)`` (why, after ``max_tracking_s`` without success). ``refiner_options``
+    ``gave_up(str)`` (why, after ``max_tracking_s`` without success),
+    ``gyro_calibrated(dict, dict)`` (the applied ``gyro_matrix_*`` fields and the JSON
+    report, once the gyro self-calibration has decided and found one). ``refiner_options``
     go to :class:`ElbowAxisRefiner` (``min_tracking_s``, ``retry_every_s``,
     ``max_tracking_s``, ``limits``).
     """
@@ -60,6 +66,7 @@ class LiveElbowRefinement(QObject):
     status_changed = Signal(str)
     refined = Signal(object, dict)
     gave_up = Signal(str)
+    gyro_calibrated = Signal(dict, dict)
 
     def __init__(
         self,
@@ -77,7 +84,8 @@ class LiveElbowRefinement(QObject):
         self._recent: deque[ImuSample] = deque()  # the last preroll_s, always
         self._pending: list[ImuSample] = []  # not yet handed to the refiner
         self._refiner: ElbowAxisRefiner | None = None
-        self._future: Future[RefinerStatus] | None = None
+        self._gyro: GyroSelfCalibrator | None = None
+        self._future: Future[tuple[RefinerStatus | None, bool]] | None = None
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="elbow-refiner")
         self.status: RefinerStatus | None = None
         self.busy_s_max = 0.0  # longest batch in the executor (s), for the log / tests
@@ -89,6 +97,11 @@ class LiveElbowRefinement(QObject):
     @property
     def active(self) -> bool:
         return self._refiner is not None
+
+    @property
+    def gyro_active(self) -> bool:
+        """The gyro self-calibration is still collecting."""
+        return self._gyro is not None
 
     @property
     def refiner(self) -> ElbowAxisRefiner | None:
@@ -106,6 +119,11 @@ class LiveElbowRefinement(QObject):
         # An aligned (still-pose) calibration gets both sensors' headings from the hinge.
         kind = AlignedHeadingRefiner if calibration.method == "aligned" else ElbowAxisRefiner
         self._refiner = kind(calibration, **self._options)
+        imu_calibrated = set(getattr(self._session, "imu_calibration", {}))
+        gyro = GyroSelfCalibrator(
+            calibration, preroll_s=self._preroll_s, imu_calibrated=imu_calibrated
+        )
+        self._gyro = None if gyro.done else gyro
         self._pending = list(self._recent)
         self.status = None
         self._timer.start()
@@ -117,6 +135,7 @@ class LiveElbowRefinement(QObject):
         if shiboken6.isValid(self._timer):  # the window may already be deleted at shutdown
             self._timer.stop()
         self._refiner = None
+        self._gyro = None
         self._pending = []
         self._future = None  # a running batch finishes on its own; its result is dropped
 
@@ -130,7 +149,7 @@ class LiveElbowRefinement(QObject):
         """Every live sample (loop thread): keep it, nothing more. The pre-roll is kept
         while a refinement runs too: a new one (the wizard's swing calibration replacing the
         refinement of the still pose taken meanwhile) needs the rest in the pose before it."""
-        if self._refiner is not None:
+        if self._refiner is not None or self._gyro is not None:
             self._pending.append(sample)
         recent = self._recent
         recent.append(sample)
@@ -144,43 +163,54 @@ class LiveElbowRefinement(QObject):
                 return
             self._future = None
             self._finished(fut)
-            if self._refiner is None:
-                return
-        refiner = self._refiner
-        if refiner is None or not self._pending:
+        refiner, gyro = self._refiner, self._gyro
+        if refiner is None and gyro is None:
+            self.stop()
+            return
+        if not self._pending:
             return
         batch, self._pending = self._pending, []
-        self._future = self._executor.submit(self._push, refiner, batch)
+        self._future = self._executor.submit(self._push, refiner, gyro, batch)
 
-    def _push(self, refiner: ElbowAxisRefiner, batch: list[ImuSample]) -> RefinerStatus:
+    def _push(
+        self, refiner: ElbowAxisRefiner | None, gyro: GyroSelfCalibrator | None,
+        batch: list[ImuSample],
+    ) -> tuple[RefinerStatus | None, bool]:  # fmt: skip
         import time
 
         t0 = time.perf_counter()
-        status = refiner.push_many(batch)
+        status = refiner.push_many(batch) if refiner is not None else None
+        gyro_done = gyro.push_many(batch) if gyro is not None else False
         self.busy_s_max = max(self.busy_s_max, time.perf_counter() - t0)
-        return status
+        return status, gyro_done
 
-    def _finished(self, fut: Future[RefinerStatus]) -> None:
-        refiner = self._refiner
-        if refiner is None:
-            return
+    def _finished(self, fut: Future[tuple[RefinerStatus | None, bool]]) -> None:
         try:
-            status = fut.result()
-        except Exception as exc:  # the refinement is optional: say so, keep tracking
-            log.exception("heading refinement failed")
+            status, gyro_done = fut.result()
+        except Exception as exc:  # the refinements are optional: say so, keep tracking
+            log.exception("heading refinement or gyro self-calibration failed")
             self.stop()
             self.gave_up.emit(f"Heading not refined ({type(exc).__name__}: {exc}).")
+            return
+        gyro = self._gyro
+        if gyro_done and gyro is not None:
+            self._gyro = None
+            log.info("gyro self-calibration: %s", gyro.report.to_json())
+            if gyro.matrices:
+                self.gyro_calibrated.emit(dict(gyro.matrices), gyro.report.to_json())
+        refiner = self._refiner
+        if refiner is None or status is None:
             return
         changed = self.status is None or status.message != self.status.message
         self.status = status
         if status.state == "refined" and refiner.report is not None:
             cal, report = refiner.calibration, refinement_to_json(refiner.report)
             log.info("heading refined from the elbow: %s", report)
-            self.stop()
+            self._refiner = None
             self.refined.emit(cal, report)
         elif status.state == "gave_up":
             log.info("heading not refined: %s", refiner.report)
-            self.stop()
+            self._refiner = None
             self.gave_up.emit(f"{status.message} The {refiner.kept} is kept.")
         elif changed:
             self.status_changed.emit(status.message)

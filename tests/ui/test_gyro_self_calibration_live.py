@@ -1,0 +1,141 @@
+"""Live gyro self-calibration: the samples after the tracker's still pose, fed as the live
+session's listener gets them, give the same gyro matrices as ``threedarm process`` finds
+in the file, and the app's calibration takes them over (and keeps them when the headings
+are refined after them)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from threedarm_gui.core.gyro_self_calibration import GyroSelfCalibrator, self_calibrate_gyros
+from threedarm_gui.core.samples import ImuSample
+from threedarm_gui.core.still_pose import align_from_still_pose
+from threedarm_gui.sim import MovementSpec, Realism, SimConfig, simulate
+from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement
+
+STILL_S = 10.0
+
+
+class _Session:
+    def __init__(self, imu_calibration: dict[str, Any] | None = None) -> None:
+        self.listeners: list[Any] = []
+        self.imu_calibration = imu_calibration or {}
+
+    def add_listener(self, f: Any) -> None:
+        self.listeners.append(f)
+
+    def remove_listener(self, f: Any) -> None:
+        self.listeners.remove(f)
+
+    def send(self, samples: list[ImuSample]) -> None:
+        for s in samples:
+            for f in self.listeners:
+                f(s)
+
+
+def _imu_session() -> tuple[Any, list[ImuSample]]:
+    cfg = SimConfig(
+        movement=MovementSpec(kind="free"), seed=103, duration_s=STILL_S + 60.0,
+        realism=Realism(("imu",)),
+    )  # fmt: skip
+    res = simulate(cfg)
+    samples = sorted(
+        (ImuSample(float(t), k, tuple(a), tuple(g), tuple(m))  # type: ignore[arg-type]
+         for k, st in res.streams.items()
+         for t, a, g, m in zip(st.t, st.acc, st.gyr, st.mag, strict=True)),
+        key=lambda s: s.t,
+    )  # fmt: skip
+    return (cfg, res), samples
+
+
+def test_live_samples_give_the_files_gyro_matrices(qtbot: Any) -> None:
+    (cfg, res), samples = _imu_session()
+    cal0 = align_from_still_pose(
+        res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
+    )
+    t_still_end = samples[0].t + STILL_S
+    file_cal, _ = self_calibrate_gyros(cal0, res.streams, t_still_end, STILL_S)
+    assert file_cal.gyro_matrix_upper is not None and file_cal.gyro_matrix_lower is not None
+    session = _Session()
+    live = LiveElbowRefinement(session, poll_ms=10)
+    session.send([s for s in samples if s.t < t_still_end])  # only the pre-roll is kept
+    live.start(cal0)
+    assert live.gyro_active
+    with qtbot.waitSignal(live.gyro_calibrated, timeout=60000) as blocker:
+        session.send([s for s in samples if s.t >= t_still_end])
+    matrices, report = blocker.args
+    assert set(matrices) == {"gyro_matrix_upper", "gyro_matrix_lower"}
+    for name in ("upper", "lower"):
+        # The live fit stops at the first significant result: fewer windows than the file's.
+        m = matrices[f"gyro_matrix_{name}"]
+        assert np.abs(m - file_cal.gyro_matrix(name)).max() < 0.004
+        assert report[name]["applied"] and report[name]["matrix"] == m.tolist()
+    qtbot.waitUntil(lambda: not live.gyro_active, timeout=5000)
+    live.close()
+
+
+def test_sensors_with_an_imu_calibration_are_left_to_it() -> None:
+    (cfg, res), samples = _imu_session()
+    cal0 = align_from_still_pose(
+        res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
+    )
+    cal = GyroSelfCalibrator(cal0, imu_calibrated={"upper", "lower"})
+    assert cal.done and not cal.matrices
+    given = dataclasses.replace(cal0, gyro_matrix_upper=np.eye(3))
+    one = GyroSelfCalibrator(given, imu_calibrated={"lower"})
+    assert one.done
+    live = LiveElbowRefinement(_Session({"upper": object(), "lower": object()}), poll_ms=10)
+    live.start(cal0)
+    assert not live.gyro_active
+    live.close()
+
+
+def test_the_app_takes_the_matrices_and_keeps_them_through_a_heading_refinement(
+    qtbot: Any,
+) -> None:
+    from threedarm_gui.ui.calibration_state import GYRO_KEY, CalibrationState
+
+    (cfg, res), _ = _imu_session()
+    cal0 = align_from_still_pose(
+        res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
+    )
+
+    class _Recorder:
+        recording = False
+
+    class _Worker:
+        calibrated = _Signal()
+
+    class _Live(_Session):
+        recorder = _Recorder()
+        worker = _Worker()
+        updates: list[Any] = []
+
+        def update_calibration(self, calibration: Any, factory: Any) -> None:
+            self.updates.append(calibration)
+
+    live = _Live()
+    state = CalibrationState(live, lambda cal: lambda: None)  # type: ignore[arg-type,return-value]
+    state.calibration = cal0
+    m = np.diag([1.02, 0.98, 1.01])
+    notices: list[str] = []
+    state.notice.connect(notices.append)
+    report = {"upper": {"applied": True, "max_deviation_pct": 2.0}, "lower": {"applied": False}}
+    state._on_gyro_calibrated({"gyro_matrix_upper": m}, report)
+    assert live.updates[-1].gyro_matrix_upper is m and state.quality[GYRO_KEY] == report
+    assert notices[-1].endswith("upper arm 2.0 %.")
+    refined = dataclasses.replace(cal0, lower_heading_offset_rad=0.1)
+    state._on_heading_refined(
+        refined, {"heading_correction_deg": 1.0, "relative_heading_deg": 2.0}
+    )
+    assert live.updates[-1].gyro_matrix_upper is m
+    assert live.updates[-1].lower_heading_offset_rad == 0.1
+    state.refinement.close()
+
+
+class _Signal:
+    def connect(self, f: Any) -> None:
+        pass
