@@ -78,7 +78,7 @@ def test_live_samples_give_the_files_gyro_matrices(qtbot: Any) -> None:
 
 
 def test_sensors_with_an_imu_calibration_are_left_to_it() -> None:
-    (cfg, res), samples = _imu_session()
+    (cfg, res), _ = _imu_session()
     cal0 = align_from_still_pose(
         res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
     )
@@ -112,7 +112,10 @@ def test_the_app_takes_the_matrices_and_keeps_them_through_a_heading_refinement(
     class _Live(_Session):
         recorder = _Recorder()
         worker = _Worker()
-        updates: list[Any] = []
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.updates: list[Any] = []
 
         def update_calibration(self, calibration: Any, factory: Any) -> None:
             self.updates.append(calibration)
@@ -128,9 +131,7 @@ def test_the_app_takes_the_matrices_and_keeps_them_through_a_heading_refinement(
     assert live.updates[-1].gyro_matrix_upper is m and state.quality[GYRO_KEY] == report
     assert notices[-1].endswith("upper arm 2.0 %.")
     refined = dataclasses.replace(cal0, lower_heading_offset_rad=0.1)
-    state._on_heading_refined(
-        refined, {"heading_correction_deg": 1.0, "relative_heading_deg": 2.0}
-    )
+    state._on_heading_refined(refined, {"heading_correction_deg": 1.0, "relative_heading_deg": 2.0})
     assert live.updates[-1].gyro_matrix_upper is m
     assert live.updates[-1].lower_heading_offset_rad == 0.1
     state.refinement.close()
