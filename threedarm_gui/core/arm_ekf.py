@@ -400,6 +400,25 @@ def _reset_references(aux: Array, calib: Array) -> None:
     for k in range(2):
         aux[Aux.REF_NORM + k] = calib[Calib.MAG_NORM + k]
         aux[Aux.REF_DIP + k] = calib[Calib.MAG_DIP + k]
+        aux[Aux.GATE_NORM + k] = calib[Calib.GATE_NORM + k]
+        aux[Aux.GATE_DIP + k] = calib[Calib.GATE_DIP + k]
+
+
+@_inline
+def _known_iron_gates(aux: Array, params: Array, k: int) -> tuple[float, float]:
+    """Sensor ``k``'s field gates (norm fraction, dip rad) once its hard iron is known: the
+    fixed ones, or tighter where the still pose measured a quieter sensor (not while the
+    segment settles after a coast)."""
+    norm_tol, dip_tol = params[Param.NORM_TOL_HI], params[Param.DIP_TOL_HI]
+    if aux[Aux.SINCE_FIX + k] >= 0.0:
+        # Settling after a restart from a coast: the heading is still degrees off, and a
+        # field within the fixed gates corrects more than it disturbs.
+        return norm_tol, dip_tol
+    if aux[Aux.GATE_NORM + k] > 0.0:
+        norm_tol = min(norm_tol, aux[Aux.GATE_NORM + k])
+    if aux[Aux.GATE_DIP + k] > 0.0:
+        dip_tol = min(dip_tol, aux[Aux.GATE_DIP + k])
+    return norm_tol, dip_tol
 
 
 @_inline
@@ -490,7 +509,7 @@ def _hard_iron_fit(
         # disturbance: keep it out of the fit so a magnet cannot drag the estimate.
         if aux[Aux.HI_VALID + k] > 0.5:
             mc = v_norm(v_sub(raw, _load3(aux, Aux.HARD_IRON + 3 * k)))
-            if abs(mc / aux[Aux.REF_NORM + k] - 1.0) > params[Param.NORM_TOL_HI]:
+            if abs(mc / aux[Aux.REF_NORM + k] - 1.0) > _known_iron_gates(aux, params, k)[0]:
                 continue
         _hard_iron_accumulate(aux, params, dt, raw, k)
     aux[Aux.FIT_COUNT] += 1.0
@@ -547,9 +566,10 @@ def _measure(
         mn = v_norm(m)
         up = v_scale(f, 1.0 / v_norm(f))
         dip = math.asin(max(-1.0, min(1.0, -v_dot(m, up) / mn)))
-        known = aux[Aux.HI_VALID + k] > 0.5
-        norm_tol = params[Param.NORM_TOL_HI] if known else params[Param.MAG_NORM_TOL]
-        dip_tol = params[Param.DIP_TOL_HI] if known else params[Param.MAG_DIP_TOL]
+        if aux[Aux.HI_VALID + k] > 0.5:
+            norm_tol, dip_tol = _known_iron_gates(aux, params, k)
+        else:
+            norm_tol, dip_tol = params[Param.MAG_NORM_TOL], params[Param.MAG_DIP_TOL]
         if abs(mn / ref_norm - 1.0) > norm_tol or abs(dip - aux[Aux.REF_DIP + k]) > dip_tol:
             use_mag = False
     if not use_mag:
@@ -1077,6 +1097,17 @@ def ekf_run(
         t_prev = t[i]
 
 
+#: Once a sensor's hard iron is known its field is gated at this many standard deviations of
+#: the norm and dip it showed in the still pose (its own noise), never wider than the fixed
+#: ``mag_*_tolerance_calibrated`` gates: a quiet sensor then rejects the few-percent changes
+#: a magnetised object near the workspace makes, which the fixed gates, sized for noisy
+#: sensors, let through. The floors cover what the still pose cannot show: the hard-iron
+#: fit's own error and the field's slow drift over a session.
+GATE_SIGMAS = 3.0
+MIN_GATE_NORM = 0.01
+MIN_GATE_DIP_RAD = math.radians(0.5)
+
+
 def calibration_vector(calib: object) -> Array:
     """Flatten a :class:`~threedarm_gui.core.body_calibration.BodyCalibration` for the kernel
     (layout :class:`~threedarm_gui.core.ekf_layout.Calib`)."""
@@ -1111,4 +1142,9 @@ def calibration_vector(calib: object) -> Array:
         dip = float(getattr(calib, f"mag_dip_{sensor}_rad"))
         v[Calib.MAG_NORM + k] = norm if math.isfinite(norm) else 0.0
         v[Calib.MAG_DIP + k] = dip if math.isfinite(dip) else 0.0
+        norm_std = float(getattr(calib, f"mag_norm_std_{sensor}_uT"))
+        dip_std = float(getattr(calib, f"mag_dip_std_{sensor}_rad"))
+        if math.isfinite(norm_std) and math.isfinite(dip_std) and norm > 0.0:
+            v[Calib.GATE_NORM + k] = max(MIN_GATE_NORM, GATE_SIGMAS * norm_std / norm)
+            v[Calib.GATE_DIP + k] = max(MIN_GATE_DIP_RAD, GATE_SIGMAS * dip_std)
     return v

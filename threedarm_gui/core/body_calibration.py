@@ -80,6 +80,13 @@ class BodyCalibration:
     mag_norm_lower_uT: float = float("nan")
     mag_dip_upper_rad: float = float("nan")
     mag_dip_lower_rad: float = float("nan")
+    #: Spread (standard deviation) of each sensor's field norm (µT) and dip (rad) while
+    #: still: the sensor's own noise, which sets how tightly the tracker gates its field
+    #: once the hard iron is known; NaN when unknown (the fixed gates are used).
+    mag_norm_std_upper_uT: float = float("nan")
+    mag_norm_std_lower_uT: float = float("nan")
+    mag_dip_std_upper_rad: float = float("nan")
+    mag_dip_std_lower_rad: float = float("nan")
     #: How much further east (rad, about ENU z) the forearm sensor's magnetometer puts GB
     #: than the upper sensor's: their hard iron differs, so each sees its own north.
     lower_heading_offset_rad: float = 0.0
@@ -160,6 +167,11 @@ class BodyCalibration:
             if math.isfinite(norm):
                 d[f"mag_norm_{sensor}_uT"] = norm
                 d[f"mag_dip_{sensor}_deg"] = math.degrees(getattr(self, f"mag_dip_{sensor}_rad"))
+            norm_std = float(getattr(self, f"mag_norm_std_{sensor}_uT"))
+            dip_std = float(getattr(self, f"mag_dip_std_{sensor}_rad"))
+            if math.isfinite(norm_std) and math.isfinite(dip_std):
+                d[f"mag_norm_std_{sensor}_uT"] = norm_std
+                d[f"mag_dip_std_{sensor}_deg"] = math.degrees(dip_std)
         return d
 
     @staticmethod
@@ -188,6 +200,10 @@ class BodyCalibration:
                 mag_norm_lower_uT=float(d.get("mag_norm_lower_uT", math.nan)),
                 mag_dip_upper_rad=math.radians(float(d.get("mag_dip_upper_deg", math.nan))),
                 mag_dip_lower_rad=math.radians(float(d.get("mag_dip_lower_deg", math.nan))),
+                mag_norm_std_upper_uT=float(d.get("mag_norm_std_upper_uT", math.nan)),
+                mag_norm_std_lower_uT=float(d.get("mag_norm_std_lower_uT", math.nan)),
+                mag_dip_std_upper_rad=math.radians(float(d.get("mag_dip_std_upper_deg", math.nan))),
+                mag_dip_std_lower_rad=math.radians(float(d.get("mag_dip_std_lower_deg", math.nan))),
                 lower_heading_offset_rad=math.radians(
                     float(d.get("lower_heading_offset_deg", 0.0))
                 ),

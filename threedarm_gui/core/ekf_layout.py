@@ -98,6 +98,8 @@ class Calib(Blocks):
     STILL_M = 6  # still-pose mean field, µT, sensor axes, U then L
     HAS_STILL = 1  # whether STILL_F / STILL_M are known
     GYRO_M = 18  # gyro scale / cross-axis matrices, row-major, U then L: ω = M (gyro − bias)
+    GATE_NORM = 2  # field-norm gate (fraction) once the hard iron is known, U and L
+    GATE_DIP = 2  # field-dip gate (rad) once the hard iron is known, U and L
 
 
 N_CALIB = total(Calib)
@@ -137,6 +139,8 @@ class Aux(Blocks):
     # of the last normal step, and the time since the fix (negative: not settling).
     SETTLE_REF = 2
     SINCE_FIX = 2
+    GATE_NORM = 2  # the calibration's field gates once the hard iron is known (0: none)
+    GATE_DIP = 2
     FLAGS = 1  # the last step's STEP_* flags
 
 

@@ -45,6 +45,8 @@ class StillPoseStats:
     mag_norm_uT: float
     mag_dip_rad: float
     n: int
+    mag_norm_std_uT: float = float("nan")  # spread of |m| and of the dip: the sensor's noise
+    mag_dip_std_rad: float = float("nan")
 
 
 def still_stats(stream: SensorStream, t0: float, t1: float, name: str) -> StillPoseStats:
@@ -79,11 +81,17 @@ def still_stats(stream: SensorStream, t0: float, t1: float, name: str) -> StillP
     q = qt.average(triad_quaternion(acc, mag))
     m_mean = mag.mean(axis=0)
     up = acc.mean(axis=0) / np.linalg.norm(acc.mean(axis=0))
-    mnorm = float(np.mean(np.linalg.norm(mag, axis=1)))
+    norms = np.linalg.norm(mag, axis=1)
+    mnorm = float(np.mean(norms))
     dip = float(math.asin(float(np.clip(-(m_mean @ up) / np.linalg.norm(m_mean), -1.0, 1.0))))
+    # Per-sample dip (field against the sample's own up): both are invariant to a small sway,
+    # so their spread is the magnetometer's (and accelerometer's) noise.
+    ups = acc / np.linalg.norm(acc, axis=1, keepdims=True)
+    dips = np.arcsin(np.clip(-np.einsum("ni,ni->n", mag, ups) / norms, -1.0, 1.0))
     return StillPoseStats(
-        q, acc.mean(axis=0), m_mean, gyr.mean(axis=0), g_std, a_std, mnorm, dip, n
-    )
+        q, acc.mean(axis=0), m_mean, gyr.mean(axis=0), g_std, a_std, mnorm, dip, n,
+        float(np.std(norms)), float(np.std(dips)),
+    )  # fmt: skip
 
 
 def heading_and_tilt(q_enu_sensor: Array) -> tuple[float, Array]:
@@ -138,6 +146,10 @@ def align_from_still_pose(
         mag_norm_lower_uT=sl.mag_norm_uT,
         mag_dip_upper_rad=su.mag_dip_rad,
         mag_dip_lower_rad=sl.mag_dip_rad,
+        mag_norm_std_upper_uT=su.mag_norm_std_uT,
+        mag_norm_std_lower_uT=sl.mag_norm_std_uT,
+        mag_dip_std_upper_rad=su.mag_dip_std_rad,
+        mag_dip_std_lower_rad=sl.mag_dip_std_rad,
         lower_heading_offset_rad=offset,
         still_force_upper_m_s2=su.acc_mean_m_s2,
         still_field_upper_uT=su.mag_mean_uT,
