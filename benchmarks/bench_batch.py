@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -23,14 +24,18 @@ from pathlib import Path
 ENTRY = "from threedarm_gui.cli.main import main; raise SystemExit(main())"
 
 
-def threedarm(*args: str) -> float:
+def threedarm(*args: str) -> tuple[float, float]:
+    """Run the command; its wall time and the CPU time (user + system, s) of it and all
+    its child processes (the batch's workers)."""
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", ENTRY, *args], capture_output=True, text=True,
                        check=False)  # fmt: skip
     took = time.perf_counter() - t0
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
         raise SystemExit(f"threedarm {' '.join(args)} failed:\n{r.stderr[-2000:]}")
-    return took
+    return took, (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
 
 
 def make_study(root: Path, sessions: int, distinct: int, hours: float, rate: float) -> int:
@@ -68,15 +73,20 @@ def main() -> None:
         # Fill the numba caches (a first run compiles).
         threedarm("batch", str(root / "sources"), "-o", str(root / "warm"), "--jobs", "1",
                   "--quiet")  # fmt: skip
-        times, loads = {}, {}
+        times, cpu, loads = {}, {}, {}
         for jobs in (1, 2):
             loads[jobs] = os.getloadavg()[0]  # other work on the machine skews the figures
-            times[jobs] = threedarm("batch", str(root / "study"), "-o", str(root / f"out{jobs}"),
-                                    "--jobs", str(jobs), "--quiet")  # fmt: skip
-        print(f"{'jobs':>4}  {'wall s':>8}  {'s/session':>9}  {'speed-up':>8}  {'load before':>11}")
+            times[jobs], cpu[jobs] = threedarm(
+                "batch", str(root / "study"), "-o", str(root / f"out{jobs}"), "--jobs",
+                str(jobs), "--quiet",
+            )  # fmt: skip
+        # CPU / wall: how many cores the run kept busy on average (--jobs 1 is more than 1:
+        # its reader parses a large file in two threads).
+        print(f"{'jobs':>4}  {'wall s':>8}  {'s/session':>9}  {'speed-up':>8}  {'CPU s':>7}  "
+              f"{'cores used':>10}  {'load before':>11}")  # fmt: skip
         for jobs, t in times.items():
             print(f"{jobs:>4}  {t:8.1f}  {t / args.sessions:9.2f}  {times[1] / t:8.2f}x"
-                  f"  {loads[jobs]:11.1f}")  # fmt: skip
+                  f"  {cpu[jobs]:7.1f}  {cpu[jobs] / t:10.2f}  {loads[jobs]:11.1f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.live_samples import live_samples
 from tests.qt_support import wait_for
 from tests.ui.wizard.conftest import (  # noqa: F401  (the wizard's fixtures, used by name)
     store,
@@ -233,12 +234,7 @@ def test_a_still_pose_calibration_gets_the_forearm_strap_turn_from_the_elbow(qtb
 
     cfg, res = strap_session(STRAP_DEG)
     cal0 = align_from_still_pose(res.streams, **_lengths(cfg))
-    samples = sorted(
-        (ImuSample(float(t), k, tuple(a), tuple(g), tuple(m))  # type: ignore[arg-type]
-         for k, st in res.streams.items()
-         for t, a, g, m in zip(st.t, st.acc, st.gyr, st.mag, strict=True)),
-        key=lambda s: s.t,
-    )  # fmt: skip
+    samples = live_samples(res.streams)
     session = _Session()
     ref = LiveElbowRefinement(session, poll_ms=10, retry_every_s=5.0)
     t_still_end = samples[0].t + 10.0

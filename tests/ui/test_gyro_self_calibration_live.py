@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from tests.live_samples import live_samples
 from threedarm_gui.core.gyro_self_calibration import GyroSelfCalibrator, self_calibrate_gyros
 from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.core.still_pose import align_from_still_pose
@@ -42,12 +43,7 @@ def _imu_session() -> tuple[Any, list[ImuSample]]:
         realism=Realism(("imu",)),
     )  # fmt: skip
     res = simulate(cfg)
-    samples = sorted(
-        (ImuSample(float(t), k, tuple(a), tuple(g), tuple(m))  # type: ignore[arg-type]
-         for k, st in res.streams.items()
-         for t, a, g, m in zip(st.t, st.acc, st.gyr, st.mag, strict=True)),
-        key=lambda s: s.t,
-    )  # fmt: skip
+    samples = live_samples(res.streams)
     return (cfg, res), samples
 
 
