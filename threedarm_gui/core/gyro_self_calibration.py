@@ -138,20 +138,21 @@ def _finite(v: float) -> float | None:
 
 @dataclass(frozen=True)
 class _Windows:
-    """Per window j: the field change ``dm`` (W, 3) µT, and per sample interval i of it the
-    midpoint field ``mm`` (W, L, 3) µT, rate ``ww`` (W, L, 3) rad/s and length ``dt``
-    (W, L, 1) s."""
+    """Per window w of L sample intervals: the field change ``dm`` (W, 3) µT; the linear map
+    ``p`` (W, 3, 9) with ``p a = Σᵢ Δtᵢ m̄ᵢ × (M w̄ᵢ)`` for ``a = M`` row-major (µT), and the
+    integrated rate ``theta = Σᵢ Δtᵢ w̄ᵢ`` (W, 3) rad, which carry the hard iron's part,
+    ``−h × (M θ)``; and the midpoint fields ``mm`` (W, L, 3) µT for the uniformity check."""
 
     dm: Array
+    p: Array
+    theta: Array
     mm: Array
-    ww: Array
-    dt: Array
 
     def __len__(self) -> int:
         return int(self.dm.shape[0])
 
     def take(self, idx: NDArray[np.int64]) -> _Windows:
-        return _Windows(self.dm[idx], self.mm[idx], self.ww[idx], self.dt[idx])
+        return _Windows(self.dm[idx], self.p[idx], self.theta[idx], self.mm[idx])
 
 
 def _windows(s: SensorStream, t_from: float, t_to: float, bias: Array,
@@ -183,8 +184,10 @@ def _windows(s: SensorStream, t_from: float, t_to: float, bias: Array,
     if idx.shape[0] == 0:
         return None
     mm = 0.5 * (m[idx[:, 1:]] + m[idx[:, :-1]])
-    ww = 0.5 * (w[idx[:, 1:]] + w[idx[:, :-1]])
-    return _Windows(m[idx[:, -1]] - m[idx[:, 0]], mm, ww, h[..., None])
+    ww = 0.5 * (w[idx[:, 1:]] + w[idx[:, :-1]]) * h[..., None]  # Δt w̄, rad
+    # (m̄ × (M w̄))_r = Σ_k [m̄]×[r, k] Σ_c M[k, c] w̄_c: the map's entry (r, 3k + c).
+    p = np.einsum("wlrk,wlc->wrkc", _skew(mm), ww).reshape(len(idx), 3, 9)
+    return _Windows(m[idx[:, -1]] - m[idx[:, 0]], p, ww.sum(axis=1), mm)
 
 
 def _skew(v: Array) -> Array:
@@ -198,20 +201,21 @@ def _skew(v: Array) -> Array:
 
 
 def _solve(win: _Windows, iterations: int, a0: Array | None = None) -> tuple[Array, Array]:
-    """``M`` (3, 3) and ``h`` (3,) by alternating linear least squares."""
+    """``M`` (3, 3) and ``h`` (3,) by alternating linear least squares on
+    ``dm = p a − h × (M θ)``."""
     a = np.eye(3).reshape(9) if a0 is None else a0.reshape(9).copy()
     h = np.zeros(3)
     dm = win.dm.reshape(-1)
+    hx = np.zeros((3, 3))
     for _ in range(iterations):
-        # M given h: Σ Δt [m̄ − h]× (M w̄); (M w̄)_r = Σ_c M[r, c] w̄_c.
-        sk = _skew(win.mm - h) * win.dt[..., None]  # (W, L, 3, 3)
-        g = np.einsum("wlrk,wlc->wrkc", sk, win.ww).reshape(len(win), 3, 9)
+        # M given h: −h × (M θ) = −[h]× M θ; the map's entry (r, 3k + c) is [h]×[r, k] θ_c.
+        hx = _skew(h)
+        g = win.p - np.einsum("rk,wc->wrkc", hx, win.theta).reshape(len(win), 3, 9)
         a = np.linalg.lstsq(g.reshape(-1, 9), dm, rcond=None)[0]
-        # h given M: (m̄ − h) × v = m̄ × v + [v]× h, v = M w̄.
-        v = win.ww @ a.reshape(3, 3).T
-        known = (np.cross(win.mm, v) * win.dt).sum(axis=1).reshape(-1)
-        jh = (_skew(v) * win.dt[..., None]).sum(axis=1).reshape(-1, 3)
-        h = np.linalg.lstsq(jh, dm - known, rcond=None)[0]
+        # h given M: −h × v = [v]× h, v = M θ.
+        v = win.theta @ a.reshape(3, 3).T
+        known = (win.p @ a).reshape(-1)
+        h = np.linalg.lstsq(_skew(v).reshape(-1, 3), dm - known, rcond=None)[0]
     return a.reshape(3, 3), h
 
 
