@@ -13,7 +13,7 @@ so over a short window ``[s, e]`` of a moving sensor (trapezoid rule on the samp
     m(e) − m(s) = Σᵢ Δtᵢ (m̄ᵢ − h) × (M w̄ᵢ),    w = g − b,
 
 which is linear in ``M`` for a given ``h`` and linear in ``h`` for a given ``M``: both are
-found by alternating least squares over every window with rotation. The windows are
+found together by Gauss-Newton over every window with rotation. The windows are
 integrals, so no noisy derivative of the field is taken.
 
 Applied only when the data says so (each sensor on its own):
@@ -68,7 +68,7 @@ class GyroScaleLimits:
     """``window_s``: length of each window (s); ``min_rate_rad_s``: the least mean rate of a
     window that is used; ``min_windows``: the least number of such windows; ``blocks``:
     time blocks of the jackknife; ``max_norm_ratio``, ``min_chi2``, ``max_deviation``: the
-    checks of the module doc; ``iterations``: alternating least-squares rounds."""
+    checks of the module doc; ``iterations``: most Gauss-Newton steps."""
 
     window_s: float = 0.1
     min_rate_rad_s: float = math.radians(20.0)
@@ -77,7 +77,7 @@ class GyroScaleLimits:
     max_norm_ratio: float = 1.5
     min_chi2: float = CHI2_9_P01
     max_deviation: float = 0.10
-    iterations: int = 6
+    iterations: int = 10
 
 
 @dataclass
@@ -200,22 +200,27 @@ def _skew(v: Array) -> Array:
     )  # fmt: skip
 
 
-def _solve(win: _Windows, iterations: int, a0: Array | None = None) -> tuple[Array, Array]:
-    """``M`` (3, 3) and ``h`` (3,) by alternating linear least squares on
-    ``dm = p a − h × (M θ)``."""
-    a = np.eye(3).reshape(9) if a0 is None else a0.reshape(9).copy()
-    h = np.zeros(3)
+def _solve(
+    win: _Windows, iterations: int, start: tuple[Array, Array] | None = None
+) -> tuple[Array, Array]:
+    """``M`` (3, 3) and ``h`` (3,) by Gauss-Newton on ``dm = p a − h × (M θ)``, jointly:
+    the two are coupled (alternating between them crawled along that valley and stopped a
+    percent off on an elbow-and-pronation movement with a 5 µT hard iron)."""
+    a, h = (np.eye(3).reshape(9), np.zeros(3)) if start is None else (
+        start[0].reshape(9).copy(), start[1].copy()
+    )  # fmt: skip
     dm = win.dm.reshape(-1)
-    hx = np.zeros((3, 3))
+    n = len(win)
     for _ in range(iterations):
-        # M given h: −h × (M θ) = −[h]× M θ; the map's entry (r, 3k + c) is [h]×[r, k] θ_c.
-        hx = _skew(h)
-        g = win.p - np.einsum("rk,wc->wrkc", hx, win.theta).reshape(len(win), 3, 9)
-        a = np.linalg.lstsq(g.reshape(-1, 9), dm, rcond=None)[0]
-        # h given M: −h × v = [v]× h, v = M θ.
-        v = win.theta @ a.reshape(3, 3).T
-        known = (win.p @ a).reshape(-1)
-        h = np.linalg.lstsq(_skew(v).reshape(-1, 3), dm - known, rcond=None)[0]
+        v = win.theta @ a.reshape(3, 3).T  # M θ per window
+        pred = (win.p @ a).reshape(-1) - np.cross(h, v).reshape(-1)
+        # ∂/∂a: p − [h]× ⊗ θ (entry (r, 3k + c) is [h]×[r, k] θ_c); ∂/∂h: [M θ]×.
+        ja = win.p - np.einsum("rk,wc->wrkc", _skew(h), win.theta).reshape(n, 3, 9)
+        jac = np.concatenate([ja, _skew(v)], axis=2).reshape(-1, 12)
+        step = np.linalg.lstsq(jac, dm - pred, rcond=None)[0]
+        a, h = a + step[:9], h + step[9:]
+        if np.max(np.abs(step[:9])) < 1e-9:
+            break
     return a.reshape(3, 3), h
 
 
@@ -251,7 +256,7 @@ def fit_gyro_matrix(
     fit.matrix, fit.hard_iron_ut = _solve(win, lim.iterations)
     blocks = np.array_split(np.arange(len(win)), lim.blocks)
     jack = np.array([
-        _solve(win.take(np.setdiff1d(np.arange(len(win)), b)), 3, fit.matrix)[0]
+        _solve(win.take(np.setdiff1d(np.arange(len(win)), b)), 4, (fit.matrix, fit.hard_iron_ut))[0]
         for b in blocks
     ])  # fmt: skip
     k = len(blocks)
