@@ -216,3 +216,13 @@ def test_sensors_without_scale_errors_keep_the_identity() -> None:
     setup = tracking_setup(res.streams, TrackerConfig(**lengths, side=cfg.side))  # type: ignore[attr-defined]
     assert setup.gyro is not None and not setup.gyro.applied
     assert setup.config.calibration.gyro_matrix_upper is None
+
+
+def test_a_hard_iron_is_not_taken_for_a_scale_error_on_an_elbow_and_pronation_movement() -> None:
+    # Rotation mostly about two axes couples the hard iron and the scale: fitting them by
+    # turns had stopped 1 % low on every axis here and applied it (wrist 0.27 -> 0.92 cm).
+    res = simulate(SimConfig(movement=MovementSpec(kind="flexpron"), duration_s=70.0, seed=2))
+    s = res.streams["lower"]
+    fit = fit_gyro_matrix(s, _bias(s), float(s.t[0]) + STILL_S, STILL_S)
+    assert np.abs(fit.matrix - np.eye(3)).max() < 0.003, fit.matrix
+    assert not fit.applied, fit.chi2
