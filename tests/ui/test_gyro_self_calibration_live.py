@@ -136,3 +136,49 @@ def test_the_app_takes_the_matrices_and_keeps_them_through_a_heading_refinement(
 class _Signal:
     def connect(self, f: Any) -> None:
         pass
+
+
+def test_the_app_finds_the_gyro_errors_of_simulated_datasheet_sensors(
+    window: Any, loop: Any, monkeypatch: Any
+) -> None:
+    """The main window on simulated sensors with MPU-9250 datasheet errors: after the
+    tracker's own still pose the person moves freely; the gyro matrices reach the running
+    tracker's calibration and come close to the inverse of the simulator's true errors."""
+    import asyncio
+
+    from tests.qt_support import wait_for
+    from threedarm_gui.ui.device_policy import DevicePolicy
+
+    made = DevicePolicy.new_sim_arm
+
+    def with_datasheet_errors(self: DevicePolicy, movement: str = "free") -> Any:
+        arm = made(self, movement)
+        arm.act(movement, still_s=self.still_s, realism=Realism(("imu",)))
+        return arm
+
+    monkeypatch.setattr(DevicePolicy, "new_sim_arm", with_datasheet_errors)
+
+    async def go() -> None:
+        await window.connect_simulated("free")
+        await wait_for(
+            lambda: (
+                window.calibration is not None
+                and window.calibration.gyro_matrix_upper is not None
+                and window.calibration.gyro_matrix_lower is not None
+            ),
+            90,
+            "the gyro matrices",
+        )
+
+    try:
+        loop.run_until_complete(asyncio.wait_for(go(), 120))
+    finally:
+        loop.run_until_complete(window.disconnect_sensors())
+    cal = window.calibration
+    sim = window.sim_arm._sim
+    for name in ("upper", "lower"):
+        true = np.linalg.inv(sim.placements[name].gyro_t)
+        assert np.abs(cal.gyro_matrix(name) - true).max() < 0.005, name
+    assert any(n.startswith("Gyro scale errors found") for n in window.notices), window.notices
+    assert window.calibration_quality["gyro_self_calibration"]["upper"]["applied"]
+    assert not window.errors, window.errors
