@@ -226,3 +226,13 @@ def test_a_hard_iron_is_not_taken_for_a_scale_error_on_an_elbow_and_pronation_mo
     fit = fit_gyro_matrix(s, _bias(s), float(s.t[0]) + STILL_S, STILL_S)
     assert np.abs(fit.matrix - np.eye(3)).max() < 0.003, fit.matrix
     assert not fit.applied, fit.chi2
+
+
+def test_a_fit_that_does_not_converge_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    import threedarm_gui.core.gyro_self_calibration as gsc
+
+    monkeypatch.setattr(gsc, "_solve", lambda *a, **k: (np.full((3, 3), np.nan), np.zeros(3)))
+    s = _stream()
+    fit = fit_gyro_matrix(s, _bias(s), STILL_S, STILL_S)
+    assert not fit.applied and "did not converge" in fit.reason
+    assert np.array_equal(fit.matrix, np.eye(3))

@@ -254,11 +254,14 @@ def fit_gyro_matrix(
         )
         return fit
     fit.matrix, fit.hard_iron_ut = _solve(win, lim.iterations)
+    if not (np.all(np.isfinite(fit.matrix)) and np.all(np.isfinite(fit.hard_iron_ut))):
+        fit.matrix, fit.hard_iron_ut = np.eye(3), np.zeros(3)
+        fit.reason = "the fit did not converge"
+        return fit
     blocks = np.array_split(np.arange(len(win)), lim.blocks)
-    jack = np.array([
-        _solve(win.take(np.setdiff1d(np.arange(len(win)), b)), 4, (fit.matrix, fit.hard_iron_ut))[0]
-        for b in blocks
-    ])  # fmt: skip
+    full = (fit.matrix, fit.hard_iron_ut)
+    everything = np.arange(len(win))
+    jack = np.array([_solve(win.take(np.setdiff1d(everything, b)), 4, full)[0] for b in blocks])
     k = len(blocks)
     fit.std = np.sqrt((k - 1) / k * np.sum((jack - jack.mean(axis=0)) ** 2, axis=0))
     z = (fit.matrix - np.eye(3)) / np.hypot(fit.std, MODEL_ERROR)
@@ -271,7 +274,7 @@ def fit_gyro_matrix(
             f"field not uniform where the sensor moved: its norm spreads by "
             f"{fit.field_norm_std_ut:.2f} µT, noise alone gives {noise_spread:.2f} µT"
         )
-    elif fit.max_deviation > lim.max_deviation:
+    elif not (fit.max_deviation <= lim.max_deviation and math.isfinite(fit.chi2)):
         fit.reason = (
             f"implausible correction: {100 * fit.max_deviation:.1f} % "
             f"(a gyro's scale and cross-axis errors are a few %)"
