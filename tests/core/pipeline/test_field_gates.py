@@ -131,3 +131,18 @@ def test_a_segment_settling_after_a_coast_takes_the_fixed_gates() -> None:
     assert _known_iron_gates(aux, params, 1) == pytest.approx(
         (fixed.mag_norm_tolerance_calibrated, fixed.mag_dip_tolerance_calibrated_rad)
     )
+
+
+def test_the_swing_calibration_measures_the_field_spread_on_the_raw_samples() -> None:
+    from threedarm_gui.core.swing_calibration import calibrate_swing
+
+    res = simulate(SimConfig(movement=MovementSpec(kind="swing"), seed=3))
+    cal = calibrate_swing(res.streams).calibration
+    assert cal is not None
+    for name in ("upper", "lower"):
+        # The simulator's magnetometer noise is 0.3 µT per axis: about that on the norm (an
+        # interpolated grid would have given less).
+        assert 0.2 < getattr(cal, f"mag_norm_std_{name}_uT") < 0.45
+        assert 0.0 < getattr(cal, f"mag_dip_std_{name}_rad") < math.radians(1.0)
+    back = BodyCalibration.from_json(json.loads(json.dumps(cal.to_json())))
+    assert back.mag_norm_std_upper_uT == pytest.approx(cal.mag_norm_std_upper_uT)

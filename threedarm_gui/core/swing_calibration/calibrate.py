@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -635,6 +636,28 @@ def _body_calibration(
     )
 
 
+def _with_field_spread(
+    calibration: BodyCalibration, streams: dict[str, SensorStream], t_still: Array
+) -> BodyCalibration:
+    """``calibration`` with each sensor's field-norm and dip spread in the still pose (the
+    tracker's field gates once the hard iron is known, as in the aligned mode), from the raw
+    samples at the still pose's times ``t_still`` (s): the grid's interpolation would smooth
+    the noise and tighten the gates. A sensor whose raw samples there are not still keeps
+    the fixed gates."""
+    from threedarm_gui.core.still_pose import StillPoseError
+    from threedarm_gui.core.still_pose import still_stats as raw_still_stats
+
+    spread: dict[str, Any] = {}
+    for name in SENSORS:
+        try:
+            st = raw_still_stats(streams[name], float(t_still[0]), float(t_still[-1]), name)
+        except StillPoseError:
+            continue
+        spread[f"mag_norm_std_{name}_uT"] = st.mag_norm_std_uT
+        spread[f"mag_dip_std_{name}_rad"] = st.mag_dip_std_rad
+    return dataclasses.replace(calibration, **spread) if spread else calibration
+
+
 def _refine_heading(
     report: QualityReport,
     calibration: BodyCalibration,
@@ -827,6 +850,8 @@ def calibrate_swing(
     report.add(clock_check)
 
     calibration = _body_calibration(est, lengths, side) if report.ok else None
+    if calibration is not None:
+        calibration = _with_field_spread(calibration, streams, grid.t[win.still])
     if calibration is not None and clock_check.passed:
         calibration = dataclasses.replace(calibration, lower_time_offset_s=clock.offset_s)
     swing_only = calibration
