@@ -227,10 +227,11 @@ def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False)
     gaps = None
     if "outages" in effects:
         # The same session without its outages (the samples are otherwise the same).
+        # Tracked as the session itself is (heading refinement, gyro self-calibration).
         ref_res = simulate(realistic_config(tuple(e for e in effects if e != "outages"), seed))
-        no_gap = process_session(
-            corrected_streams(ref_res.streams, cals), TrackerConfig(**lengths, side=cfg.side)
-        )
+        ref_streams = corrected_streams(ref_res.streams, cals)
+        ref_cfg = tracking_setup(ref_streams, TrackerConfig(**lengths, side=cfg.side), set(cals))
+        no_gap = process_session(ref_streams, ref_cfg.config)
         gaps = gap_stats(sim, res, out.t, out.wrist, no_gap.t, no_gap.wrist)
     ref = reference_track(res.streams, cfg.upper_length_m, cfg.lower_length_m)
     reference = _errors(sim, res, ref.t, ref.elbow, ref.wrist)
