@@ -286,6 +286,11 @@ def fit_gyro_matrix(
     return fit
 
 
+def _needs_fit(calibration: BodyCalibration, sensor: str, imu_calibrated: Collection[str]) -> bool:
+    """Whether ``sensor``'s gyro is fitted: it has no matrix yet and no IMU calibration."""
+    return getattr(calibration, f"gyro_matrix_{sensor}") is None and sensor not in imu_calibrated
+
+
 def self_calibrate_gyros(
     calibration: BodyCalibration,
     streams: dict[str, SensorStream],
@@ -303,7 +308,7 @@ def self_calibrate_gyros(
     report = GyroSelfCalibrationReport()
     changes: dict[str, Any] = {}
     for sensor in SENSORS:
-        if getattr(calibration, f"gyro_matrix_{sensor}") is not None or sensor not in streams:
+        if sensor not in streams or not _needs_fit(calibration, sensor, ()):
             continue
         if sensor in imu_calibrated:
             report.fits[sensor] = GyroScaleFit(reason="the sensor has an IMU calibration")
@@ -340,7 +345,8 @@ def gyro_corrected_config(
 
 
 class GyroSelfCalibrator:
-    """Live: :func:`self_calibrate_gyros` on the samples that follow a calibration. Feed it
+    """Live: :func:`fit_gyro_matrix` per sensor (as :func:`self_calibrate_gyros` for a
+    file) on the samples that follow a calibration. Feed it
     the samples from ``preroll_s`` before the calibration on (the arm still in the pose:
     they give the magnetometer's noise). Every ``retry_every_s`` of upper-sensor time it fits
     each sensor not yet decided; a sensor is decided when its matrix is applied, or when
@@ -367,11 +373,7 @@ class GyroSelfCalibrator:
         self._t_last_try: float | None = None
         self.report = GyroSelfCalibrationReport()
         self.matrices: dict[str, Array] = {}
-        # Nothing to do for a sensor that has a matrix or an IMU calibration.
-        self._open = {
-            s for s in SENSORS
-            if getattr(calibration, f"gyro_matrix_{s}") is None and s not in imu_calibrated
-        }  # fmt: skip
+        self._open = {s for s in SENSORS if _needs_fit(calibration, s, imu_calibrated)}
         self.done = not self._open
 
     def push_many(self, samples: list[Any]) -> bool:
