@@ -113,6 +113,7 @@ class GyroScaleFit:
         }
         if self.applied:
             d["matrix"] = [[float(v) for v in row] for row in self.matrix]
+            d["matrix_std"] = [[_finite(v) for v in row] for row in self.std]
         if self.reason:
             d["reason"] = self.reason
         return d
