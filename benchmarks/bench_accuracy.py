@@ -48,6 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from reference_pipeline import reference_track
 
+from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
 from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.imu_calibration import ImuCalibration, calibrate_imu
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
@@ -220,16 +221,20 @@ def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False)
     res = simulate(cfg)
     cals = imu_calibration_of(effects, seed) if calibrated else {}
     res = replace(res, streams=corrected_streams(res.streams, cals))
+    # 3DArm tracks what `threedarm process` tracks: the accelerometers self-calibrated first
+    # (the reference pipeline gets the readings as they are).
+    own, _ = accel_corrected_streams(res.streams, set(cals))
     lengths = {"upper_length_m": cfg.upper_length_m, "lower_length_m": cfg.lower_length_m}
-    tc = tracking_setup(res.streams, TrackerConfig(**lengths, side=cfg.side), set(cals)).config
-    out = process_session(res.streams, tc)
+    tc = tracking_setup(own, TrackerConfig(**lengths, side=cfg.side), set(cals)).config
+    out = process_session(own, tc)
     aligned = _errors(sim, res, out.t, out.elbow, out.wrist)
     gaps = None
     if "outages" in effects:
         # The same session without its outages (the samples are otherwise the same).
-        # Tracked as the session itself is (heading refinement, gyro self-calibration).
+        # Tracked as the session itself is (self-calibrations, heading refinement).
         ref_res = simulate(realistic_config(tuple(e for e in effects if e != "outages"), seed))
-        ref_streams = corrected_streams(ref_res.streams, cals)
+        ref_raw = corrected_streams(ref_res.streams, cals)
+        ref_streams, _ = accel_corrected_streams(ref_raw, set(cals))
         ref_cfg = tracking_setup(ref_streams, TrackerConfig(**lengths, side=cfg.side), set(cals))
         no_gap = process_session(ref_streams, ref_cfg.config)
         gaps = gap_stats(sim, res, out.t, out.wrist, no_gap.t, no_gap.wrist)
@@ -237,15 +242,15 @@ def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False)
     reference = _errors(sim, res, ref.t, ref.elbow, ref.wrist)
     # Sensors strapped as instructed in the realistic mode (a few cm from the joints).
     place = SENSOR_TO_JOINT_M if effects and "skin" in effects else 0.0
-    cal = calibrate_swing(res.streams, side=cfg.side, sensor_to_joint_m=place)
+    cal = calibrate_swing(own, side=cfg.side, sensor_to_joint_m=place)
     swing: Errors | None = None
     length_err = (float("nan"), float("nan"))
     if cal.ok and cal.calibration is not None:
         c = cal.calibration
         tc = TrackerConfig(upper_length_m=c.upper_length_m, lower_length_m=c.lower_length_m,
                            side=cfg.side, calibration=c)  # fmt: skip
-        tc = tracking_setup(res.streams, tc, set(cals)).config  # as `process --calibration swing`
-        o = process_session(res.streams, tc)
+        tc = tracking_setup(own, tc, set(cals)).config  # as `process --calibration swing`
+        o = process_session(own, tc)
         swing = _errors(sim, res, o.t, o.elbow, o.wrist)
         length_err = (
             100 * abs(c.upper_length_m - cfg.upper_length_m),
@@ -355,8 +360,8 @@ def errors(cfg: SimConfig, filt: str) -> tuple[np.ndarray, np.ndarray]:
     name, params = VARIANTS.get(filt, (filt, ArmEkfParams()))
     tc = TrackerConfig(upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m,
                        side=cfg.side, filter=name, ekf=params)  # fmt: skip
-    tc = tracking_setup(res.streams, tc).config  # aligned mode as `threedarm process` runs it
-    out = process_session(res.streams, tc)
+    own, _ = accel_corrected_streams(res.streams)  # aligned mode as `threedarm process` runs it
+    out = process_session(own, tracking_setup(own, tc).config)
     truth = res.truth.at(out.t)
     sel = out.t >= out.t[0] + cfg.movement.still_s
     e = np.linalg.norm(out.elbow - truth.elbow, axis=1)[sel] * 100

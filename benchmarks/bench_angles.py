@@ -36,6 +36,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
 from threedarm_gui.core.imu_calibration import calibrate_imu
 from threedarm_gui.core.joint_angles import ANGLE_COLUMNS, joint_angles
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
@@ -85,8 +86,9 @@ def errors_of(
                         realism=Realism(("imu",)))  # fmt: skip
         cals = {n: calibrate_imu(s) for n, s in simulate(poses).streams.items()}
         streams = corrected_streams(streams, cals)
-    # As `threedarm angles` tracks: the aligned mounting, headings refined from the elbow,
-    # gyros self-calibrated.
+    # As `threedarm angles` tracks: accelerometers self-calibrated, the aligned mounting,
+    # headings refined from the elbow, gyros self-calibrated.
+    streams, _ = accel_corrected_streams(streams, set(cals))
     tc = tracking_setup(streams, TrackerConfig(side=side), set(cals)).config
     res = process_session(streams, tc)
     # The session's time base is the upper sensor's clock (as in bench_accuracy): its own
@@ -154,9 +156,10 @@ def profile_session(path: str) -> None:
     session = read_session(path)
     lap("read")
     side = str(session.meta.get("side", "right"))
-    cfg = tracking_setup(session.streams, TrackerConfig(side=side)).config
-    lap("refine")  # refined from the elbow, gyros self-calibrated, as the commands do
-    res = process_session(session.streams, cfg)
+    streams, _ = accel_corrected_streams(session.streams)
+    cfg = tracking_setup(streams, TrackerConfig(side=side)).config
+    lap("refine")  # accelerometers and gyros self-calibrated, refined, as the commands do
+    res = process_session(streams, cfg)
     lap("track")
     del session  # as the commands do before the angles
     a = joint_angles(res.q_upper, res.q_lower, side)

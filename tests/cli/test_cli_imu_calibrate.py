@@ -1,6 +1,7 @@
 """``threedarm imu-calibrate`` and ``--imu-calibration``: a recording of still poses in, a
 file of corrections out, and the tracked positions of a session with the same sensors'
-datasheet errors much closer to the truth with it than without."""
+datasheet errors much closer to the truth with it than without (and, without it, with the
+session's own self-calibration)."""
 
 from __future__ import annotations
 
@@ -40,11 +41,26 @@ def test_the_calibration_file_makes_tracking_with_datasheet_errors_accurate(fold
         "upper",
         "lower",
     }
-    for args, out in (((), "raw.csv"), (("--imu-calibration", "imu.json"), "cal.csv")):
+    runs = (
+        (("--no-self-calibration",), "raw.csv"),
+        (("--imu-calibration", "imu.json"), "cal.csv"),
+        ((), "self.csv"),
+    )
+    for args, out in runs:
         r = threedarm("process", "free.csv", "-o", out, *args, cwd=folder)
         assert r.returncode == 0, r.stderr
     raw, cal = wrist_cm(folder, "raw.csv"), wrist_cm(folder, "cal.csv")
     assert cal < 0.8 and cal < 0.4 * raw, (raw, cal)
+    # Without the file the session's own motion finds the errors (accelerometer and gyro
+    # self-calibration), and OUT.json says so.
+    own = wrist_cm(folder, "self.csv")
+    assert own < 0.8 and own < 0.4 * raw, (raw, own)
+    meta = json.loads((folder / "self.json").read_text())
+    assert meta["accel_self_calibration"]["upper"]["applied"]
+    assert "accel_self_calibration" not in json.loads((folder / "raw.json").read_text())
+    # Sensors corrected by the file are not self-calibrated again.
+    cal_meta = json.loads((folder / "cal.json").read_text())["accel_self_calibration"]
+    assert "IMU calibration" in cal_meta["upper"]["reason"]
 
 
 def test_the_sidecar_key_is_applied_as_the_option_is(folder: Path) -> None:

@@ -71,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         still=args.still,
         report=args.report,
         imu_calibration=None if args.imu_calibration is None else str(args.imu_calibration),
+        no_self_calibration=args.no_self_calibration,
     )
     jobs = batch.find_sessions(args.folder, args.output)
     if not jobs:

@@ -80,6 +80,11 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
         "imu-calibrate (default: the sidecar's imu_calibration, if any)",
     )  # fmt: skip
     p.add_argument(
+        "--no-self-calibration", action="store_true",
+        help="track the readings as they are: no accelerometer or gyroscope errors found "
+        "from the session itself (e.g. when the shoulder does not stay put)",
+    )  # fmt: skip
+    p.add_argument(
         "--min-valid",
         type=float,
         default=validity.MIN_VALID_FRACTION,
@@ -116,6 +121,16 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
 
     session = read_session(args.session)
     session, imu_calibrated = _with_imu_calibration(session, getattr(args, "imu_calibration", None))
+    # Before anything reads the accelerometers (the still pose, the swing).
+    from dataclasses import replace
+
+    from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
+
+    self_calibrate = not getattr(args, "no_self_calibration", False)
+    accel = None
+    if self_calibrate:
+        streams, accel = accel_corrected_streams(session.streams, imu_calibrated)
+        session = replace(session, streams=streams)
     meta = session.meta
     need = args.calibration == "aligned"
     try:
@@ -161,13 +176,15 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
             still_s=args.still,
             lengths_required=need,
         )
-        setup = tracking_setup(session.streams, cfg, imu_calibrated)
+        setup = tracking_setup(session.streams, cfg, imu_calibrated, self_calibrate)
         refinement, gyro = setup.heading, setup.gyro
         result = process_session(session.streams, setup.config)
     except (SessionConfigError, StillPoseError) as exc:
         raise UserError(f"{args.session}: {exc}") from None
     if gyro is not None:
         result.gyro_self_calibration = gyro.to_json()
+    if accel is not None:
+        result.accel_self_calibration = accel.to_json()
     if refinement is not None:
         result.heading_refinement = refinement_to_json(refinement)
         if not refinement.ok:  # the still-pose calibration, as before the refinement
@@ -230,4 +247,6 @@ def write_result(
         meta["heading_refinement"] = r.heading_refinement
     if r.gyro_self_calibration is not None:
         meta["gyro_self_calibration"] = r.gyro_self_calibration
+    if r.accel_self_calibration is not None:
+        meta["accel_self_calibration"] = r.accel_self_calibration
     atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=2) + "\n")

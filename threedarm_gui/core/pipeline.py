@@ -145,6 +145,8 @@ class ProcessResult:
     heading_refinement: dict[str, Any] | None = None
     #: The gyro self-calibration's report (JSON-ready), when it ran.
     gyro_self_calibration: dict[str, Any] | None = None
+    #: The accelerometer self-calibration's report (JSON-ready), when it ran.
+    accel_self_calibration: dict[str, Any] | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

@@ -30,10 +30,16 @@ def tracking_setup(
     streams: dict[str, SensorStream],
     config: TrackerConfig,
     imu_calibrated: Collection[str] = (),
+    self_calibrate: bool = True,
 ) -> TrackingSetup:
     """``config`` refined (:func:`refined_config`) and gyro-corrected
     (:func:`gyro_corrected_config`) from ``streams``; ``imu_calibrated``: the sensors whose
-    samples an IMU calibration corrected (their gyros are not self-calibrated)."""
+    samples an IMU calibration corrected (their gyros are not self-calibrated);
+    ``self_calibrate`` False: no gyro self-calibration at all. (The accelerometers'
+    self-calibration, :func:`~threedarm_gui.core.accel_self_calibration.accel_corrected_streams`,
+    comes before: it changes the readings the refinement and the still pose see.)"""
     cfg, heading = refined_config(streams, config)
-    cfg, gyro = gyro_corrected_config(streams, cfg, imu_calibrated)
+    gyro = None
+    if self_calibrate:
+        cfg, gyro = gyro_corrected_config(streams, cfg, imu_calibrated)
     return TrackingSetup(cfg, heading, gyro)

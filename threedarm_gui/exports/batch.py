@@ -74,6 +74,8 @@ class BatchOptions:
     report: bool = False
     #: ``--imu-calibration``: one file of sensor corrections for every session (a path).
     imu_calibration: str | None = None
+    #: ``--no-self-calibration``.
+    no_self_calibration: bool = False
 
     def process_args(self, session: Path) -> argparse.Namespace:
         """The namespace ``cmd_process.track`` reads."""
@@ -248,6 +250,8 @@ def _report(job: SessionJob, options: BatchOptions) -> None:
     for flag, v in given.items():
         if v is not None:
             argv += [flag, str(v)]
+    if options.no_self_calibration:
+        argv.append("--no-self-calibration")
     args = parser.parse_args(argv)
     if int(args.func(args)) != 0:
         raise ValueError("the report failed")

@@ -62,6 +62,7 @@ class ReplayData:
 def process_file(path: Path, filter_name: str) -> ReplayData:
     """Read and process ``path`` (blocking: run it in an executor). Raises
     ``SessionFormatError`` / ``SessionConfigError`` with a one-line message."""
+    from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
     from threedarm_gui.storage import read_session
     from threedarm_gui.storage.imu_calibration_file import (
         corrected_streams,
@@ -73,10 +74,10 @@ def process_file(path: Path, filter_name: str) -> ReplayData:
     cfg = tracker_config_from_session(
         meta, filter_name=filter_name, calibration=calibration_from_meta(meta)
     )
-    # As `threedarm process`: the sidecar's sensor corrections, the heading refinement, the
-    # gyro self-calibration.
+    # As `threedarm process`: the sidecar's sensor corrections, the accelerometer
+    # self-calibration, the heading refinement, the gyro self-calibration.
     cals = sidecar_imu_calibration(meta, Path(path).with_suffix(".json"))
-    streams = corrected_streams(session.streams, cals)
+    streams, _ = accel_corrected_streams(corrected_streams(session.streams, cals), set(cals))
     res = pipeline.process_session(streams, tracking_setup(streams, cfg, set(cals)).config)
     codes = sample_validity(res.step_flags, res.outlier)
     poses = col.live_table(res, codes)  # no arrival time in a file: 0

@@ -1,0 +1,125 @@
+"""The accelerometer self-calibration (``core.accel_self_calibration``): both sensors'
+offsets and scale/cross-axis matrices found from the arm's own motion, on the realistic
+simulator (whose accelerometer is the differentiated position of the sensor point, written
+without the fit's joint model); the checks that keep it off; and the tracking it helps."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from threedarm_gui.core.accel_self_calibration import (
+    AccelScaleLimits,
+    accel_corrected_streams,
+    fit_accelerometers,
+)
+from threedarm_gui.sim import MovementSpec, Realism, SensorModel, SimConfig, simulate
+from threedarm_gui.sim.simulate import ArmSimulator
+
+
+def _config(effects: tuple[str, ...], seed: int, **kw: object) -> SimConfig:
+    """The benchmark's realistic session: still pose, swing, rest, a minute of free motion."""
+    return SimConfig(
+        movement=MovementSpec(kind="swing", free_after=True),
+        seed=seed,
+        duration_s=82.0,
+        realism=Realism(effects),
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+def _truth(cfg: SimConfig) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per sensor the true correction: ``A = T⁻¹`` and the offset ``b``."""
+    sim = ArmSimulator(cfg)
+    return {
+        ch.name: (np.linalg.inv(sim.placements[ch.name].accel_t), ch.constants.accel_bias)
+        for ch in sim.channels
+    }
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_datasheet_errors_are_found_from_the_arm_motion(seed: int) -> None:
+    cfg = _config(("imu",), seed)
+    report = fit_accelerometers(simulate(cfg).streams)
+    assert report.with_field, report.to_json()
+    for name, (a_true, b_true) in _truth(cfg).items():
+        fit = report.fits[name]
+        assert fit.applied, (name, fit.reason)
+        # Offsets up to 0.6 m/s² and matrices 1.5–3 % from the identity, found to a few %.
+        assert np.abs(fit.bias_m_s2 - b_true).max() < 0.03, (name, fit.bias_m_s2, b_true)
+        assert np.abs(fit.matrix - a_true).max() < 0.01, name
+        # Their standard errors cover the truth.
+        z = (fit.bias_m_s2 - b_true) / np.hypot(fit.bias_std_m_s2, 0.01)
+        assert np.abs(z).max() < 5.0, (name, z)
+
+
+def test_a_field_bent_by_a_magnet_is_not_used_and_the_offsets_are_still_found() -> None:
+    cfg = _config(("imu", "dipole"), 23)
+    report = fit_accelerometers(simulate(cfg).streams)
+    assert not report.with_field
+    assert report.field_spread_ut > 1.5 * report.still_noise_ut
+    for name, (_, b_true) in _truth(cfg).items():
+        fit = report.fits[name]
+        assert fit.applied, (name, fit.reason)
+        assert np.abs(fit.bias_m_s2 - b_true).max() < 0.05, name
+        # Without the field a turn of the axes is not observable: a symmetric matrix.
+        assert np.allclose(fit.matrix, fit.matrix.T)
+
+
+def test_accelerometers_without_errors_are_left_alone() -> None:
+    exact = dataclasses.replace(SensorModel(), accel_bias_ms2=0.0)
+    report = fit_accelerometers(simulate(_config((), 24, sensors=exact)).streams)
+    for name, fit in report.fits.items():
+        assert not fit.applied, name
+        assert fit.reason.startswith("no significant error"), fit.reason
+        assert np.abs(fit.bias_m_s2).max() < 0.02
+
+
+def test_the_checks_refuse_with_their_reasons() -> None:
+    streams = simulate(_config(("imu",), 21)).streams
+    tight = fit_accelerometers(streams, limits=AccelScaleLimits(max_bias_m_s2=0.05))
+    assert all(f.reason.startswith("implausible correction") for f in tight.fits.values())
+    report = fit_accelerometers(streams, imu_calibrated={"upper"})
+    assert not report.fits["upper"].applied and "IMU calibration" in report.fits["upper"].reason
+    assert report.fits["lower"].applied
+    out, _ = accel_corrected_streams(streams, imu_calibrated={"upper"})
+    assert out["upper"] is streams["upper"]
+    assert not np.array_equal(out["lower"].acc, streams["lower"].acc)
+
+
+def test_a_still_recording_has_too_little_motion() -> None:
+    still = SimConfig(movement=MovementSpec(kind="still"), duration_s=30.0)
+    report = fit_accelerometers(simulate(still).streams)
+    assert not report.fits and report.reason.startswith("too little arm motion")
+    assert report.to_json()["reason"] == report.reason
+    assert not report.applied
+
+
+def test_corrected_streams_track_the_arm_as_well_as_exact_sensors() -> None:
+    """The corrected readings: the tracker's wrist error comes down to what the same
+    session with the true correction gives (within 30 %)."""
+    from threedarm_gui.core.pipeline import TrackerConfig, process_session
+    from threedarm_gui.core.samples import SensorStream
+    from threedarm_gui.core.tracking_setup import tracking_setup
+
+    cfg = _config(("imu",), 22)
+    res = simulate(cfg)
+    assert res.truth is not None
+    truth = _truth(cfg)
+    exact = {
+        n: SensorStream(s.t, (s.acc - truth[n][1]) @ truth[n][0].T, s.gyr, s.mag)
+        for n, s in res.streams.items()
+    }
+    own, _ = accel_corrected_streams(res.streams)
+
+    def wrist_cm(streams: dict[str, SensorStream]) -> float:
+        tc = TrackerConfig(upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m)
+        out = process_session(streams, tracking_setup(streams, tc).config)
+        sel = out.t > out.t[0] + 22.0
+        w = res.truth.at(out.t).wrist  # type: ignore[union-attr]
+        return float(np.mean(np.linalg.norm(out.wrist - w, axis=1)[sel]) * 100)
+
+    raw, fitted, ideal = wrist_cm(res.streams), wrist_cm(own), wrist_cm(exact)
+    assert fitted < 1.3 * ideal + 0.05 and raw > 2 * fitted, (raw, fitted, ideal)

@@ -1,0 +1,409 @@
+"""Accelerometer offsets, scale and cross-axis errors, found from a session's arm motion.
+
+A MEMS accelerometer reads ``a = T f + b`` with an offset ``b`` (MPU-9250: up to ±0.6 m/s²)
+and a scale and cross-axis matrix ``T`` a few percent from the identity. The still pose
+cannot tell ``b`` from a tilt (3.5° for 0.6 m/s²), and as the sensor turns the offset turns
+with it: centimetres at the wrist. The arm itself is the reference. With ``A = T⁻¹`` the
+specific force is ``f = A (a − b)`` and, for a point at ``o`` from the sensor (sensor axes)
+on the same rigid segment, ``f + Γ o`` with ``Γ = [ω̇]× + [ω]×²`` (``p_point = p_sensor +
+R o``, differentiated twice). Then, at every instant:
+
+* **shoulder** (a point the upper arm turns about, fixed in the room): its specific force is
+  the gravity reaction alone, ``|f_U + Γ_U o_S| = g``;
+* **elbow** (a point of both segments): its specific force is one vector seen in two sets
+  of axes, so ``|f_U + Γ_U o_E| = |f_L + Γ_L o_L|`` (Seel et al. 2012);
+* **field** (when it is uniform where the sensors went): the angle between that vector and
+  the Earth's field does not change with the axes, so, with ``n = (m − h)/|m − h|`` the
+  hard-iron corrected field direction, ``(f_U + Γ_U o_S) · n_U = K`` (the field's vertical
+  part, constant) and ``(f_U + Γ_U o_E) · n_U = (f_L + Γ_L o_L) · n_L``; and
+  ``|m − h| = F`` gives ``h``.
+
+All parameters — ``A`` (9 each, or its symmetric part without the field, where a turn of
+the axes is not observable), ``b``, the points ``o_S``, ``o_E``, ``o_L``, ``h``, ``F``,
+``K`` — are fitted together by robust nonlinear least squares over the first ``FIT_S`` s
+(at most ``MAX_SAMPLES`` samples, spread evenly). ``g`` is ``GRAVITY_M_S2``: the local
+value differs by up to 0.2 %, which only scales every corrected reading alike.
+
+Applied only when the data says so (each sensor on its own): the correction is significant
+(χ² of ``(A − I, b)`` against their standard errors, from the fit's Jacobian with the
+residuals' correlation over the smoothing window counted, plus ``MODEL_ERROR``, at least the
+1 % point of χ² with 12 degrees of freedom), plausible (``|b|`` and ``|A − I|`` within
+``max_bias_m_s2`` / ``max_deviation``), and the model fits (the shoulder-norm residual's RMS
+at most ``max_residual_m_s2``). The gyro rates enter only through ``Γ``; their rest offset
+is the steadiest second's mean.
+
+Frames and units: each sensor's own axes; accelerations m/s², rates rad/s, fields µT, s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.swing_calibration.joint_centre import _gamma
+from threedarm_gui.core.swing_calibration.phases import rest_gyro_bias
+from threedarm_gui.core.swing_calibration.signals import (
+    CalibrationError,
+    moving_average,
+    resample_streams,
+    smooth_and_derivative,
+)
+
+Array = NDArray[np.float64]
+
+SENSORS = (UPPER, LOWER)
+#: Seconds from the start of the recording the fit looks at.
+FIT_S = 300.0
+#: At most this many samples enter the fit (evenly spread over the fit's span).
+MAX_SAMPLES = 3000
+#: Smoothing (s) of the readings and of ω̇ (Savitzky–Golay, one window for all).
+SMOOTH_S = 0.1
+#: Gravity the shoulder's specific force is scaled to (m/s²).
+GRAVITY_M_S2 = 9.81
+#: The 1 % point of χ² with 12 degrees of freedom.
+CHI2_12_P01 = 26.217
+#: Error of the model the Jacobian's standard errors cannot see (bias m/s², matrix
+#: fraction): soft tissue, the interpolation onto one grid, the smoothing's lag.
+MODEL_ERROR_BIAS_M_S2 = 0.01
+MODEL_ERROR = 0.002
+#: Least rotation (s with |ω| above MIN_RATE_RAD_S on either sensor) the fit needs.
+MIN_MOVING_S = 5.0
+MIN_RATE_RAD_S = 0.3
+#: Weak priors (one row per parameter, against thousands of samples): the datasheet ranges.
+BIAS_PRIOR_M_S2 = 0.6
+MATRIX_PRIOR = 0.03
+#: Weight of the field-norm rows (µT → the m/s² of the other rows).
+FIELD_WEIGHT = 0.2
+
+# Parameter layout of the joint fit.
+_EU, _BU, _OS, _HU, _FU, _K = slice(0, 9), slice(9, 12), slice(12, 15), slice(15, 18), 18, 19
+_EL, _BL, _OE, _OL, _HL, _FL = (
+    slice(20, 29), slice(29, 32), slice(32, 35), slice(35, 38), slice(38, 41), 41,
+)  # fmt: skip
+_N = 42
+
+
+@dataclass(frozen=True)
+class AccelScaleLimits:
+    """Checks of the module doc: ``min_chi2``, ``max_bias_m_s2``, ``max_deviation``,
+    ``max_residual_m_s2``; ``max_norm_ratio``: the field is uniform when the spread of
+    ``|m − h|`` is at most this times the still pose's magnetometer noise."""
+
+    min_chi2: float = CHI2_12_P01
+    max_bias_m_s2: float = 1.5
+    max_deviation: float = 0.10
+    max_residual_m_s2: float = 0.5
+    max_norm_ratio: float = 1.5
+
+
+@dataclass
+class AccelFit:
+    """One sensor's result: ``matrix`` ``A`` (3, 3) and ``bias_m_s2`` ``b`` (3,) with
+    ``f = A (a − b)``, their standard errors, ``chi2``, ``applied`` and, when not,
+    ``reason``."""
+
+    matrix: Array = field(default_factory=lambda: np.eye(3))
+    bias_m_s2: Array = field(default_factory=lambda: np.zeros(3))
+    matrix_std: Array = field(default_factory=lambda: np.full((3, 3), np.nan))
+    bias_std_m_s2: Array = field(default_factory=lambda: np.full(3, np.nan))
+    chi2: float = float("nan")
+    applied: bool = False
+    reason: str = ""
+
+    def apply(self, s: SensorStream) -> SensorStream:
+        """``s`` with the accelerometer corrected (others unchanged)."""
+        acc = (np.asarray(s.acc, dtype=np.float64) - self.bias_m_s2) @ self.matrix.T
+        return SensorStream(s.t, acc, s.gyr, s.mag, dict(s.extra))
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "applied": self.applied,
+            "chi2": _finite(self.chi2),
+            "max_bias_m_s2": _finite(float(np.max(np.abs(self.bias_m_s2)))),
+            "max_deviation_pct": _finite(100.0 * float(np.max(np.abs(self.matrix - np.eye(3))))),
+        }
+        if self.applied:
+            d["bias_m_s2"] = [float(v) for v in self.bias_m_s2]
+            d["bias_std_m_s2"] = [_finite(float(v)) for v in self.bias_std_m_s2]
+            d["matrix"] = [[float(v) for v in row] for row in self.matrix]
+            d["matrix_std"] = [[_finite(float(v)) for v in row] for row in self.matrix_std]
+        if self.reason:
+            d["reason"] = self.reason
+        return d
+
+
+@dataclass
+class AccelSelfCalibrationReport:
+    """Both sensors' fits and what the fit used: ``with_field`` (the field was uniform and
+    its direction entered), ``samples``, ``moving`` samples, ``residual_rms_m_s2`` (the
+    shoulder rows), ``field_spread_ut`` / ``still_noise_ut`` (the uniformity check);
+    ``reason`` when there was no fit at all."""
+
+    fits: dict[str, AccelFit] = field(default_factory=dict)
+    with_field: bool = False
+    samples: int = 0
+    moving: int = 0
+    residual_rms_m_s2: float = float("nan")
+    field_spread_ut: float = float("nan")
+    still_noise_ut: float = float("nan")
+    reason: str = ""
+
+    @property
+    def applied(self) -> bool:
+        return any(f.applied for f in self.fits.values())
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {name: f.to_json() for name, f in self.fits.items()}
+        d.update(
+            with_field=self.with_field,
+            samples=self.samples,
+            moving=self.moving,
+            residual_rms_m_s2=_finite(self.residual_rms_m_s2),
+            field_spread_uT=_finite(self.field_spread_ut),
+            still_noise_uT=_finite(self.still_noise_ut),
+        )
+        if self.reason:
+            d["reason"] = self.reason
+        return d
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+@dataclass(frozen=True)
+class _Data:
+    """The fit's samples: per sensor smoothed specific force ``a`` (N, 3), ``gam`` Γ
+    (N, 3, 3), smoothed field ``m`` (N, 3), raw field ``m_raw`` (N, 3)."""
+
+    a: dict[str, Array]
+    gam: dict[str, Array]
+    m: dict[str, Array]
+    m_raw: dict[str, Array]
+    moving: int
+    noise_ut: float
+    window: int  # samples per smoothing window (correlated residuals)
+
+
+def _prepare(streams: dict[str, SensorStream]) -> _Data | str:
+    """The samples of the fit, or why there are none."""
+    try:
+        grid = resample_streams({k: streams[k].until(streams[k].t[0] + FIT_S) for k in SENSORS})
+    except (CalibrationError, KeyError, IndexError) as exc:
+        return str(exc) or "both sensors are needed"
+    dt = grid.dt
+    a, gam, m, m_raw = {}, {}, {}, {}
+    moving = np.zeros(len(grid.t), dtype=bool)
+    noise = []
+    n_still = max(2, round(1.0 / dt))
+    for s in SENSORS:
+        bias = rest_gyro_bias(grid.gyr[s], grid.acc[s], dt)
+        w, wd = smooth_and_derivative(grid.gyr[s] - bias, dt, SMOOTH_S)
+        a[s], _ = smooth_and_derivative(grid.acc[s], dt, SMOOTH_S)
+        m[s], _ = smooth_and_derivative(grid.mag[s], dt, SMOOTH_S)
+        gam[s] = _gamma(w, wd)
+        m_raw[s] = grid.mag[s]
+        moving |= np.linalg.norm(w, axis=1) > MIN_RATE_RAD_S
+        # The magnetometer's noise: its spread over the steadiest second (the gyro's rest).
+        mag = grid.mag[s]
+        spread = moving_average(mag**2, n_still) - moving_average(mag, n_still) ** 2
+        noise.append(math.sqrt(max(float(np.min(np.mean(spread, axis=1))), 0.0)))
+    window = max(1, round(SMOOTH_S / dt))
+    ok = grid.usable(slice(None))
+    # Rows a smoothing window away from any gap (their values were interpolated across it).
+    bad = np.convolve((~ok).astype(np.float64), np.ones(2 * window + 1), mode="same") > 0
+    idx = np.flatnonzero(~bad)
+    n_moving = int(np.count_nonzero(moving[idx]))
+    if n_moving * dt < MIN_MOVING_S:
+        return (
+            f"too little arm motion ({n_moving * dt:.1f} s of rotation, "
+            f"{MIN_MOVING_S:.0f} s needed)"
+        )
+    if len(idx) > MAX_SAMPLES:
+        idx = idx[np.linspace(0, len(idx) - 1, MAX_SAMPLES).astype(np.int64)]
+    take = {k: v[idx] for k, v in a.items()}
+    return _Data(
+        a=take,
+        gam={k: v[idx] for k, v in gam.items()},
+        m={k: v[idx] for k, v in m.items()},
+        m_raw={k: v[idx] for k, v in m_raw.items()},
+        moving=n_moving,
+        noise_ut=float(np.mean(noise)),
+        window=max(1, round(window * len(idx) / max(len(grid.t), 1))),
+    )
+
+
+def _sphere(m: Array) -> tuple[Array, float]:
+    """Hard iron (3,) µT and field norm (µT) of the linear sphere fit to ``m`` (N, 3)."""
+    x = np.column_stack([2.0 * m, np.ones(len(m))])
+    sol = np.linalg.lstsq(x, np.sum(m * m, axis=1), rcond=None)[0]
+    h = sol[:3]
+    return h, math.sqrt(max(float(sol[3] + h @ h), 1e-6))
+
+
+def _matrix(e: Array, symmetric: bool) -> Array:
+    out: Array = np.eye(3) + (0.5 * (e + e.T) if symmetric else e)
+    return out
+
+
+class _Model:
+    """The residuals of the joint fit (module doc) for parameters ``x`` (42,)."""
+
+    def __init__(self, d: _Data, with_field: bool) -> None:
+        self.d = d
+        self.with_field = with_field
+
+    def parts(self, x: Array) -> tuple[Array, Array, Array]:
+        d, sym = self.d, not self.with_field
+        fu = (d.a[UPPER] - x[_BU]) @ _matrix(x[_EU].reshape(3, 3), sym).T
+        fl = (d.a[LOWER] - x[_BL]) @ _matrix(x[_EL].reshape(3, 3), sym).T
+        shoulder = fu + d.gam[UPPER] @ x[_OS]
+        elbow_u = fu + d.gam[UPPER] @ x[_OE]
+        elbow_l = fl + d.gam[LOWER] @ x[_OL]
+        return shoulder, elbow_u, elbow_l
+
+    def residuals(self, x: Array) -> Array:
+        shoulder, elbow_u, elbow_l = self.parts(x)
+        rows = [
+            np.linalg.norm(shoulder, axis=1) - GRAVITY_M_S2,
+            np.linalg.norm(elbow_u, axis=1) - np.linalg.norm(elbow_l, axis=1),
+        ]
+        if self.with_field:
+            mu, ml = self.d.m[UPPER] - x[_HU], self.d.m[LOWER] - x[_HL]
+            nu = np.linalg.norm(mu, axis=1)
+            nl = np.linalg.norm(ml, axis=1)
+            rows += [
+                np.einsum("ij,ij->i", shoulder, mu) / nu - x[_K],
+                np.einsum("ij,ij->i", elbow_u, mu) / nu - np.einsum("ij,ij->i", elbow_l, ml) / nl,
+                FIELD_WEIGHT * (nu - x[_FU]),
+                FIELD_WEIGHT * (nl - x[_FL]),
+            ]
+        rows += [
+            x[_BU] / BIAS_PRIOR_M_S2,
+            x[_BL] / BIAS_PRIOR_M_S2,
+            x[_EU] / MATRIX_PRIOR,
+            x[_EL] / MATRIX_PRIOR,
+        ]
+        return np.concatenate(rows)
+
+    def free(self) -> NDArray[np.int64]:
+        """The parameters this model uses (without the field: no h, F, K)."""
+        keep = np.ones(_N, dtype=bool)
+        if not self.with_field:
+            for sl in (_HU, _HL):
+                keep[sl] = False
+            keep[[_FU, _K, _FL]] = False
+        out: NDArray[np.int64] = np.flatnonzero(keep)
+        return out
+
+
+def fit_accelerometers(
+    streams: dict[str, SensorStream],
+    imu_calibrated: Collection[str] = (),
+    limits: AccelScaleLimits | None = None,
+) -> AccelSelfCalibrationReport:
+    """Both accelerometers' corrections from ``streams`` (raw readings; see module doc).
+    ``imu_calibrated``: sensors whose readings an IMU calibration already corrected (they
+    are fitted with the others — the joint model needs both — but never corrected again)."""
+    lim = limits or AccelScaleLimits()
+    report = AccelSelfCalibrationReport()
+    d = _prepare(streams)
+    if isinstance(d, str):
+        report.reason = d
+        return report
+    report.samples = len(d.a[UPPER])
+    report.moving = d.moving
+    report.still_noise_ut = d.noise_ut
+    # Uniform field? The raw field's norm about the sphere fit's centre, against its noise.
+    spreads = []
+    x0 = np.zeros(_N)
+    for s, sl_h, i_f in ((UPPER, _HU, _FU), (LOWER, _HL, _FL)):
+        h, f_norm = _sphere(d.m[s])
+        x0[sl_h], x0[i_f] = h, f_norm
+        spreads.append(float(np.std(np.linalg.norm(d.m_raw[s] - h, axis=1))))
+    report.field_spread_ut = max(spreads)
+    noise = max(d.noise_ut, 0.15)  # the AK8963's resolution: the least noise a reading has
+    report.with_field = report.field_spread_ut <= lim.max_norm_ratio * noise
+    x0[_K] = float(
+        np.median(np.einsum("ij,ij->i", d.a[UPPER], d.m[UPPER] - x0[_HU])) / max(x0[_FU], 1e-6)
+    )
+    model = _Model(d, report.with_field)
+    free = model.free()
+
+    def resid(xf: Array) -> Array:
+        x = x0.copy()
+        x[free] = xf
+        return model.residuals(x)
+
+    sol = least_squares(
+        resid, x0[free], loss="soft_l1", f_scale=0.3, x_scale="jac", tr_solver="lsmr"
+    )
+    x = x0.copy()
+    x[free] = sol.x
+    n = report.samples
+    n_data = len(model.residuals(x)) - 24  # the prior rows are last
+    e = sol.fun[:n_data]
+    report.residual_rms_m_s2 = float(np.sqrt(np.mean(e[:n] ** 2)))
+    j = sol.jac
+    sigma2 = d.window * float(np.mean(e**2)) * n_data / max(n_data - len(free), 1)
+    cov_free = sigma2 * np.linalg.pinv(j.T @ j)
+    std = np.full(_N, np.nan)
+    std[free] = np.sqrt(np.maximum(np.diag(cov_free), 0.0))
+    sym = not report.with_field
+    for s, sl_e, sl_b in ((UPPER, _EU, _BU), (LOWER, _EL, _BL)):
+        fit = AccelFit(
+            matrix=_matrix(x[sl_e].reshape(3, 3), sym),
+            bias_m_s2=x[sl_b].copy(),
+            matrix_std=std[sl_e].reshape(3, 3),
+            bias_std_m_s2=std[sl_b].copy(),
+        )
+        z_m = (fit.matrix - np.eye(3)) / np.hypot(fit.matrix_std, MODEL_ERROR)
+        z_b = fit.bias_m_s2 / np.hypot(fit.bias_std_m_s2, MODEL_ERROR_BIAS_M_S2)
+        # Without the field the matrix is symmetric: its 6 entries, 9 degrees of freedom.
+        fit.chi2 = float(np.sum(z_m**2) + np.sum(z_b**2))
+        fit.reason = _refusal(fit, report, lim, s in imu_calibrated)
+        fit.applied = not fit.reason
+        report.fits[s] = fit
+    return report
+
+
+def _refusal(
+    fit: AccelFit, report: AccelSelfCalibrationReport, lim: AccelScaleLimits, calibrated: bool
+) -> str:
+    """Why ``fit`` is not applied ("" when it is)."""
+    dev = float(np.max(np.abs(fit.matrix - np.eye(3))))
+    big = float(np.max(np.abs(fit.bias_m_s2)))
+    if calibrated:
+        return "the sensor's readings are corrected by its IMU calibration"
+    if not (np.all(np.isfinite(fit.matrix)) and np.all(np.isfinite(fit.bias_m_s2))):
+        return "the fit did not converge"
+    if report.residual_rms_m_s2 > lim.max_residual_m_s2:
+        return (
+            f"the motion does not fit an arm turning about a fixed shoulder "
+            f"(residual {report.residual_rms_m_s2:.2f} m/s²)"
+        )
+    if big > lim.max_bias_m_s2 or dev > lim.max_deviation:
+        return f"implausible correction (offset {big:.2f} m/s², matrix {100 * dev:.1f} %)"
+    if fit.chi2 < lim.min_chi2:
+        return f"no significant error (chi2 {fit.chi2:.1f})"
+    return ""
+
+
+def accel_corrected_streams(
+    streams: dict[str, SensorStream], imu_calibrated: Collection[str] = ()
+) -> tuple[dict[str, SensorStream], AccelSelfCalibrationReport]:
+    """``streams`` with each applied accelerometer correction (others unchanged) and the
+    report. Runs before anything else reads the accelerometers (still pose, swing)."""
+    report = fit_accelerometers(streams, imu_calibrated)
+    out = dict(streams)
+    for name, fit in report.fits.items():
+        if fit.applied:
+            out[name] = fit.apply(streams[name])
+    return out, report
