@@ -123,3 +123,28 @@ def test_corrected_streams_track_the_arm_as_well_as_exact_sensors() -> None:
 
     raw, fitted, ideal = wrist_cm(res.streams), wrist_cm(own), wrist_cm(exact)
     assert fitted < 1.3 * ideal + 0.05 and raw > 2 * fitted, (raw, fitted, ideal)
+
+
+@pytest.mark.parametrize("with_field", [True, False])
+def test_the_analytic_jacobian_is_the_residuals_derivative(with_field: bool) -> None:
+    from threedarm_gui.core import accel_self_calibration as acs
+
+    d = acs._prepare(simulate(_config(("imu",), 21)).streams)
+    assert not isinstance(d, str)
+    model = acs._Model(d, with_field)
+    rng = np.random.default_rng(0)
+    x = np.zeros(acs._N)
+    x[acs._EU], x[acs._EL] = rng.normal(0, 0.02, 9), rng.normal(0, 0.02, 9)
+    x[acs._BU], x[acs._BL] = rng.normal(0, 0.3, 3), rng.normal(0, 0.3, 3)
+    x[acs._OS], x[acs._OE], x[acs._OL] = rng.normal(0, 0.1, (3, 3))
+    x[acs._HU], x[acs._HL] = rng.normal(0, 10, (2, 3))
+    x[acs._FU] = x[acs._FL] = 50.0
+    x[acs._K] = -8.0
+    j = model.jacobian(x)
+    num = np.empty_like(j)
+    for k in range(acs._N):
+        step = np.zeros(acs._N)
+        step[k] = 1e-6
+        num[:, k] = (model.residuals(x + step) - model.residuals(x - step)) / 2e-6
+    assert j.shape == num.shape
+    assert np.abs(j - num).max() < 1e-5 * max(1.0, np.abs(num).max())

@@ -44,7 +44,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
 from threedarm_gui.core.swing_calibration.joint_centre import _gamma
@@ -293,6 +292,71 @@ class _Model:
         ]
         return np.concatenate(rows)
 
+    def jacobian(self, x: Array) -> Array:
+        """d residuals / d x (rows as :meth:`residuals`, 42 columns)."""
+        d, sym = self.d, not self.with_field
+        shoulder, elbow_u, elbow_l = self.parts(x)
+        mat_u = _matrix(x[_EU].reshape(3, 3), sym)
+        mat_l = _matrix(x[_EL].reshape(3, 3), sym)
+        vu, vl = d.a[UPPER] - x[_BU], d.a[LOWER] - x[_BL]
+        n = len(vu)
+
+        def d_matrix(c: Array, v: Array) -> Array:
+            """d (c · M v) / d E (N, 9), with c held."""
+            out: Array = np.einsum("ni,nj->nij", c, v)
+            if sym:
+                out = 0.5 * (out + np.swapaxes(out, 1, 2))
+            return out.reshape(n, 9)
+
+        def block(c: Array, upper: bool, point: slice) -> Array:
+            """d (c · X) / d x (N, 42) for X = M (a − b) + Γ o of one sensor, c held."""
+            row = np.zeros((n, _N))
+            if upper:
+                row[:, _EU], row[:, _BU] = d_matrix(c, vu), -(c @ mat_u)
+                row[:, point] = np.einsum("ni,nij->nj", c, d.gam[UPPER])
+            else:
+                row[:, _EL], row[:, _BL] = d_matrix(c, vl), -(c @ mat_l)
+                row[:, point] = np.einsum("ni,nij->nj", c, d.gam[LOWER])
+            return row
+
+        def unit(v: Array) -> Array:
+            out: Array = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
+            return out
+
+        rows = [
+            block(unit(shoulder), True, _OS),
+            block(unit(elbow_u), True, _OE) - block(unit(elbow_l), False, _OL),
+        ]
+        if self.with_field:
+            mu, ml = d.m[UPPER] - x[_HU], d.m[LOWER] - x[_HL]
+            nu = np.linalg.norm(mu, axis=1, keepdims=True)
+            nl = np.linalg.norm(ml, axis=1, keepdims=True)
+            un, ln = mu / nu, ml / nl
+
+            def d_dir(v: Array, u: Array, norm: Array) -> Array:
+                """d (v · u) / d h for u = (m − h)/|m − h| (N, 3)."""
+                out: Array = -(v - np.sum(v * u, axis=1, keepdims=True) * u) / norm
+                return out
+
+            r3 = block(un, True, _OS)
+            r3[:, _HU] = d_dir(shoulder, un, nu)
+            r3[:, _K] = -1.0
+            r4 = block(un, True, _OE) - block(ln, False, _OL)
+            r4[:, _HU] = d_dir(elbow_u, un, nu)
+            r4[:, _HL] = -d_dir(elbow_l, ln, nl)
+            r5 = np.zeros((n, _N))
+            r5[:, _HU], r5[:, _FU] = -FIELD_WEIGHT * un, -FIELD_WEIGHT
+            r6 = np.zeros((n, _N))
+            r6[:, _HL], r6[:, _FL] = -FIELD_WEIGHT * ln, -FIELD_WEIGHT
+            rows += [r3, r4, r5, r6]
+        # The prior rows, in the order of :meth:`residuals`: b_U, b_L, E_U, E_L.
+        cols = np.r_[np.arange(_N)[_BU], np.arange(_N)[_BL], np.arange(_N)[_EU], np.arange(_N)[_EL]]
+        scale = np.r_[np.full(6, BIAS_PRIOR_M_S2), np.full(18, MATRIX_PRIOR)]
+        prior = np.zeros((24, _N))
+        prior[np.arange(24), cols] = 1.0 / scale
+        rows.append(prior)
+        return np.vstack(rows)
+
     def free(self) -> NDArray[np.int64]:
         """The parameters this model uses (without the field: no h, F, K)."""
         keep = np.ones(_N, dtype=bool)
@@ -302,6 +366,69 @@ class _Model:
             keep[[_FU, _K, _FL]] = False
         out: NDArray[np.int64] = np.flatnonzero(keep)
         return out
+
+
+#: The robust loss's scale (m/s²): residuals beyond it count linearly (soft L1), so a
+#: moment the model does not hold (a bump, a shrug) cannot pull the fit.
+LOSS_SCALE_M_S2 = 0.3
+
+
+@dataclass(frozen=True)
+class _Solution:
+    x: Array  # free parameters
+    r: Array  # residuals
+    j: Array  # Jacobian (free columns)
+    w: Array  # the robust loss's weights at the solution
+
+
+def _robust_cost(r: Array) -> float:
+    z = (r / LOSS_SCALE_M_S2) ** 2
+    return float(np.sum(np.sqrt(1.0 + z) - 1.0))
+
+
+def _solve(model: _Model, x0: Array, free: NDArray[np.int64], iterations: int = 60) -> _Solution:
+    """Levenberg-Marquardt on the soft-L1 loss by iteratively reweighted least squares,
+    with the analytic Jacobian (42 parameters: the normal equations are small, where a
+    generic solver would factor the whole Jacobian at every step)."""
+    full = x0.copy()
+
+    def at(xf: Array) -> Array:
+        out = full.copy()
+        out[free] = xf
+        return out
+
+    x = x0[free].copy()
+    r = model.residuals(at(x))
+    cost = _robust_cost(r)
+    lam = 1e-3
+    for _ in range(iterations):
+        j = model.jacobian(at(x))[:, free]
+        w = 1.0 / np.sqrt(1.0 + (r / LOSS_SCALE_M_S2) ** 2)
+        h = j.T @ (w[:, None] * j)
+        g = j.T @ (w * r)
+        damp = np.diag(np.maximum(np.diag(h), 1e-12))
+        for _ in range(12):
+            try:
+                dx = -np.linalg.solve(h + lam * damp, g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            r_new = model.residuals(at(x + dx))
+            cost_new = _robust_cost(r_new)
+            if np.isfinite(cost_new) and cost_new <= cost:
+                break
+            lam *= 10.0
+        else:
+            break  # no step lowers the cost: a minimum
+        x, r = x + dx, r_new
+        done = cost - cost_new <= 1e-10 * max(cost, 1e-12)
+        cost = cost_new
+        lam = max(lam / 10.0, 1e-9)
+        if done:
+            break
+    j = model.jacobian(at(x))[:, free]
+    w = 1.0 / np.sqrt(1.0 + (r / LOSS_SCALE_M_S2) ** 2)
+    return _Solution(x, r, j, w)
 
 
 def fit_accelerometers(
@@ -337,21 +464,14 @@ def fit_accelerometers(
     model = _Model(d, report.with_field)
     free = model.free()
 
-    def resid(xf: Array) -> Array:
-        x = x0.copy()
-        x[free] = xf
-        return model.residuals(x)
-
-    sol = least_squares(
-        resid, x0[free], loss="soft_l1", f_scale=0.3, x_scale="jac", tr_solver="lsmr"
-    )
+    sol = _solve(model, x0, free)
     x = x0.copy()
     x[free] = sol.x
     n = report.samples
-    n_data = len(model.residuals(x)) - 24  # the prior rows are last
-    e = sol.fun[:n_data]
+    n_data = len(sol.r) - 24  # the prior rows are last
+    e = sol.r[:n_data]
     report.residual_rms_m_s2 = float(np.sqrt(np.mean(e[:n] ** 2)))
-    j = sol.jac
+    j = np.sqrt(sol.w)[:, None] * sol.j
     sigma2 = d.window * float(np.mean(e**2)) * n_data / max(n_data - len(free), 1)
     cov_free = sigma2 * np.linalg.pinv(j.T @ j)
     std = np.full(_N, np.nan)

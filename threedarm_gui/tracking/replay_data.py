@@ -75,9 +75,12 @@ def process_file(path: Path, filter_name: str) -> ReplayData:
         meta, filter_name=filter_name, calibration=calibration_from_meta(meta)
     )
     # As `threedarm process`: the sidecar's sensor corrections, the accelerometer
-    # self-calibration, the heading refinement, the gyro self-calibration.
+    # self-calibration, the heading refinement, the gyro self-calibration. A recorded
+    # calibration was made from the accelerometers as they read: they stay so with it.
     cals = sidecar_imu_calibration(meta, Path(path).with_suffix(".json"))
-    streams, _ = accel_corrected_streams(corrected_streams(session.streams, cals), set(cals))
+    streams = corrected_streams(session.streams, cals)
+    if cfg.calibration is None:
+        streams, _ = accel_corrected_streams(streams, set(cals))
     res = pipeline.process_session(streams, tracking_setup(streams, cfg, set(cals)).config)
     codes = sample_validity(res.step_flags, res.outlier)
     poses = col.live_table(res, codes)  # no arrival time in a file: 0
