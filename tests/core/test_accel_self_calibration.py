@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from threedarm_gui.core.accel_self_calibration import (
+    AccelFit,
     AccelScaleLimits,
+    AccelSelfCalibrator,
+    accel_corrected_calibration,
     accel_corrected_streams,
     fit_accelerometers,
 )
@@ -148,3 +151,125 @@ def test_the_analytic_jacobian_is_the_residuals_derivative(with_field: bool) -> 
         num[:, k] = (model.residuals(x + step) - model.residuals(x - step)) / 2e-6
     assert j.shape == num.shape
     assert np.abs(j - num).max() < 1e-5 * max(1.0, np.abs(num).max())
+
+
+def test_a_shoulder_that_moves_is_refused_as_not_fitting_the_model() -> None:
+    moving = SimConfig(movement=MovementSpec(kind="free"), duration_s=70.0, shoulder_rms_m=0.02)
+    report = fit_accelerometers(simulate(moving).streams)
+    assert report.residual_rms_m_s2 > AccelScaleLimits().max_residual_m_s2
+    for fit in report.fits.values():
+        assert not fit.applied and fit.reason.startswith("the motion does not fit"), fit.reason
+    fixed = fit_accelerometers(simulate(dataclasses.replace(moving, shoulder_rms_m=0.0)).streams)
+    assert fixed.residual_rms_m_s2 < AccelScaleLimits().max_residual_m_s2 / 3
+
+
+def _true_fits(cfg: SimConfig) -> dict[str, AccelFit]:
+    return {n: AccelFit(matrix=a, bias_m_s2=b, applied=True) for n, (a, b) in _truth(cfg).items()}
+
+
+def test_the_calibration_turned_to_corrected_readings_matches_calibrating_from_them() -> None:
+    """Live, the correction arrives after the still pose: the still-pose calibration is
+    turned to the corrected readings. That must be what calibrating from corrected readings
+    gives (a file's tracking does so)."""
+    from threedarm_gui.core import quaternion as qt
+    from threedarm_gui.core.still_pose import align_from_still_pose
+
+    cfg = _config(("imu",), 22)
+    streams = simulate(cfg).streams
+    fits = _true_fits(cfg)
+    lengths = {"upper_length_m": cfg.upper_length_m, "lower_length_m": cfg.lower_length_m}
+    raw = align_from_still_pose(streams, **lengths)
+    turned = accel_corrected_calibration(raw, fits)
+    direct = align_from_still_pose({n: fits[n].apply(s) for n, s in streams.items()}, **lengths)
+    for name in ("upper", "lower"):
+        key = f"{name}_sensor_to_segment"
+        moved = np.degrees(qt.angle_between(getattr(raw, key), getattr(turned, key)))
+        off = np.degrees(qt.angle_between(getattr(direct, key), getattr(turned, key)))
+        assert moved > 1.0 and off < 0.05 * moved + 0.05, (name, moved, off)
+        dip = getattr(turned, f"mag_dip_{name}_rad") - getattr(direct, f"mag_dip_{name}_rad")
+        assert abs(np.degrees(dip)) < 0.05
+        assert np.allclose(turned.accel_bias(name), fits[name].bias_m_s2)
+        assert turned.accel_corrected(name)
+    gb = np.degrees(qt.angle_between(direct.q_enu_gb, turned.q_enu_gb))
+    gb_moved = np.degrees(qt.angle_between(direct.q_enu_gb, raw.q_enu_gb))
+    assert gb < 0.05 * gb_moved + 0.05, (gb, gb_moved)
+    offset = np.degrees(direct.lower_heading_offset_rad - turned.lower_heading_offset_rad)
+    assert abs(offset) < 0.1, offset
+    # Applied once: a second call changes nothing.
+    assert accel_corrected_calibration(turned, fits) is turned
+
+
+def test_the_tracker_applies_a_calibrations_accelerometer_correction() -> None:
+    """Raw readings with the turned calibration track as corrected readings with their own
+    still-pose calibration (and far better than raw readings with the raw one)."""
+    from threedarm_gui.core.pipeline import TrackerConfig, process_session
+    from threedarm_gui.core.still_pose import align_from_still_pose
+
+    cfg = _config(("imu",), 22)
+    res = simulate(cfg)
+    assert res.truth is not None
+    fits = _true_fits(cfg)
+    lengths = {"upper_length_m": cfg.upper_length_m, "lower_length_m": cfg.lower_length_m}
+    corrected = {n: fits[n].apply(s) for n, s in res.streams.items()}
+
+    def wrist_cm(streams: dict, calibration: object) -> float:
+        tc = TrackerConfig(**lengths, calibration=calibration)  # type: ignore[arg-type]
+        out = process_session(streams, tc)
+        sel = out.t > out.t[0] + 22.0
+        w = res.truth.at(out.t).wrist  # type: ignore[union-attr]
+        return float(np.mean(np.linalg.norm(out.wrist - w, axis=1)[sel]) * 100)
+
+    # The gyros' true corrections on all sides: the comparison is about the accelerometers.
+    sim = ArmSimulator(cfg)
+    gyro = {f"gyro_matrix_{n}": np.linalg.inv(sim.placements[n].gyro_t) for n in fits}
+
+    def aligned(streams: dict) -> object:
+        return dataclasses.replace(align_from_still_pose(streams, **lengths), **gyro)
+
+    raw_cal = aligned(res.streams)
+    own = wrist_cm(corrected, aligned(corrected))
+    turned = wrist_cm(res.streams, accel_corrected_calibration(raw_cal, fits))  # type: ignore[arg-type]
+    raw = wrist_cm(res.streams, raw_cal)
+    assert abs(turned - own) < 0.1 * own + 0.03 and raw > 2 * turned, (raw, turned, own)
+
+
+def test_the_corrections_survive_the_calibration_json() -> None:
+    from threedarm_gui.core.body_calibration import BodyCalibration
+    from threedarm_gui.core.still_pose import align_from_still_pose
+
+    cfg = _config(("imu",), 21)
+    raw = align_from_still_pose(simulate(cfg).streams, upper_length_m=0.3, lower_length_m=0.25)
+    turned = accel_corrected_calibration(raw, _true_fits(cfg))
+    back = BodyCalibration.from_json(turned.to_json())
+    for name in ("upper", "lower"):
+        assert np.allclose(back.accel_matrix(name), turned.accel_matrix(name))
+        assert np.allclose(back.accel_bias(name), turned.accel_bias(name))
+    assert not BodyCalibration.from_json(raw.to_json()).accel_corrected("upper")
+    with pytest.raises(ValueError, match="accel_bias_upper_m_s2"):
+        BodyCalibration.from_json({**turned.to_json(), "accel_bias_upper_m_s2": [0.1, 0.2]})
+
+
+def test_the_live_calibrator_fits_what_the_file_fit_finds() -> None:
+    from tests.live_samples import live_samples
+    from threedarm_gui.core.still_pose import align_from_still_pose
+
+    cfg = _config(("imu",), 21)
+    streams = simulate(cfg).streams
+    cal = align_from_still_pose(streams, upper_length_m=0.3, lower_length_m=0.25)
+    live = AccelSelfCalibrator(cal, preroll_s=2.0)
+    t_cal = 10.0  # the calibration reaches the app at the still pose's end
+    samples = [s for s in live_samples(streams) if s.t >= t_cal - 2.0]
+    done_at = None
+    for s in samples:
+        live.push(s)
+        if live.done:
+            done_at = s.t
+            break
+    assert done_at is not None and done_at - t_cal < 63.0, done_at  # the first attempt
+    truth = _truth(cfg)
+    assert set(live.fits) == {"upper", "lower"}
+    for name, fit in live.fits.items():
+        assert np.abs(fit.bias_m_s2 - truth[name][1]).max() < 0.05, name
+    # Sensors already corrected (or by an IMU calibration) are not fitted.
+    assert AccelSelfCalibrator(accel_corrected_calibration(cal, live.fits)).done
+    assert AccelSelfCalibrator(cal, imu_calibrated={"upper", "lower"}).done

@@ -37,15 +37,19 @@ Frames and units: each sensor's own axes; accelerations m/s², rates rad/s, fiel
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.still_pose import heading_and_tilt
 from threedarm_gui.core.swing_calibration.joint_centre import _gamma
 from threedarm_gui.core.swing_calibration.phases import rest_gyro_bias
 from threedarm_gui.core.swing_calibration.signals import (
@@ -98,7 +102,9 @@ class AccelScaleLimits:
     min_chi2: float = CHI2_12_P01
     max_bias_m_s2: float = 1.5
     max_deviation: float = 0.10
-    max_residual_m_s2: float = 0.5
+    #: On realistic sessions with a fixed shoulder (held-out seeds) the shoulder rows'
+    #: RMS stayed within 0.05 m/s²; a shoulder translating 2 cm rms gives 0.36–0.43.
+    max_residual_m_s2: float = 0.15
     max_norm_ratio: float = 1.5
 
 
@@ -527,3 +533,158 @@ def accel_corrected_streams(
         if fit.applied:
             out[name] = fit.apply(streams[name])
     return out, report
+
+
+def _shortest_arc(a: Array, b: Array) -> Array:
+    """The unit quaternion of the least rotation taking direction ``a`` (3,) onto ``b``."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return qt.IDENTITY.copy()
+    return qt.from_axis_angle(axis / s, math.atan2(s, float(a @ b)))
+
+
+def _triad(f: Array, m: Array) -> Array:
+    """``q_ENU_sensor`` (4,) from one specific force and field (sensor axes)."""
+    from threedarm_gui.core.triad import triad_quaternion
+
+    out: Array = triad_quaternion(f[None, :], m[None, :])[0]
+    return out
+
+
+def accel_corrected_calibration(
+    calibration: BodyCalibration, fits: Mapping[str, AccelFit]
+) -> BodyCalibration:
+    """``calibration`` (made from raw readings) for readings corrected by the applied
+    ``fits``, with the corrections stored for the tracker to apply (``accel_matrix_*``,
+    ``accel_bias_*_m_s2``). Per corrected sensor, its still-pose specific force ``f₀``
+    becomes ``f₁ = A (f₀ − b)`` and its dip is taken against that. Aligned calibration: the
+    still pose's TRIAD orientation from ``(f₁, m₀)`` instead of ``(f₀, m₀)`` changes the
+    sensor's tilt — its sensor-to-segment rotation — and its magnetic heading (by up to
+    tan(dip) times the tilt change): the upper one turns GB, the difference the forearm's
+    heading offset; the changes are applied on top of any refinement already made. Other
+    calibrations (the swing's heading is not magnetic): the sensor-to-segment rotation turns
+    by the least rotation that takes ``f̂₁`` onto ``f̂₀``, so the segment hangs in the still pose
+    as it did. This is what calibrating from corrected readings gives, up to the average of
+    the still pose's samples against the TRIAD of their means (the tests compare the two).
+    Sensors already corrected, or whose calibration holds no still-pose means, are left
+    as they are."""
+    changes: dict[str, Any] = {}
+    heading_change = {UPPER: 0.0, LOWER: 0.0}
+    aligned = calibration.method == "aligned"
+    for name, fit in fits.items():
+        if not fit.applied or calibration.accel_corrected(name):
+            continue
+        f0 = getattr(calibration, f"still_force_{name}_m_s2")
+        m0 = getattr(calibration, f"still_field_{name}_uT")
+        if f0 is None or m0 is None:
+            continue
+        f0 = np.asarray(f0, dtype=np.float64)
+        m0 = np.asarray(m0, dtype=np.float64)
+        f1 = fit.matrix @ (f0 - fit.bias_m_s2)
+        s2s = getattr(calibration, f"{name}_sensor_to_segment")
+        if aligned:
+            h0, tilt0 = heading_and_tilt(_triad(f0, m0))
+            h1, tilt1 = heading_and_tilt(_triad(f1, m0))
+            turn = qt.multiply(qt.conjugate(tilt0), tilt1)
+            heading_change[name] = math.remainder(h1 - h0, 2 * math.pi)
+        else:
+            turn = _shortest_arc(f1, f0)
+        changes[f"{name}_sensor_to_segment"] = qt.normalize(qt.multiply(s2s, turn))
+        up = f1 / np.linalg.norm(f1)
+        dip = math.asin(float(np.clip(-(m0 @ up) / np.linalg.norm(m0), -1.0, 1.0)))
+        changes[f"mag_dip_{name}_rad"] = dip
+        changes[f"still_force_{name}_m_s2"] = f1
+        changes[f"accel_matrix_{name}"] = fit.matrix.copy()
+        changes[f"accel_bias_{name}_m_s2"] = fit.bias_m_s2.copy()
+    if not changes:
+        return calibration
+    if aligned:
+        du, dl = heading_change[UPPER], heading_change[LOWER]
+        changes["q_enu_gb"] = qt.normalize(
+            qt.multiply(qt.from_axis_angle([0.0, 0.0, 1.0], du), calibration.q_enu_gb)
+        )
+        changes["lower_heading_offset_rad"] = math.remainder(
+            calibration.lower_heading_offset_rad + dl - du, 2 * math.pi
+        )
+    return dataclasses.replace(calibration, **changes)
+
+
+class AccelSelfCalibrator:
+    """Live: :func:`fit_accelerometers` on the raw samples that follow a calibration (as
+    :func:`accel_corrected_streams` for a file). Feed it the samples from ``preroll_s``
+    before the calibration on. From ``min_fit_s`` of upper-sensor time after the pre-roll,
+    every ``retry_every_s`` it fits both sensors; it is :attr:`done` at the first fit that
+    corrects a sensor, or when the samples cover ``FIT_S``. Then :attr:`fits` holds the
+    applied ones (for :func:`accel_corrected_calibration`) and :attr:`report` the last fit's
+    report. The tracker keeps receiving raw readings and applies the correction itself, so
+    the fit never sees corrected and raw samples mixed."""
+
+    def __init__(
+        self,
+        calibration: BodyCalibration,
+        *,
+        preroll_s: float = 2.0,
+        min_fit_s: float = 60.0,
+        retry_every_s: float = 15.0,
+        imu_calibrated: Collection[str] = (),
+        limits: AccelScaleLimits | None = None,
+    ) -> None:
+        self.preroll_s = preroll_s
+        self.min_fit_s = min_fit_s
+        self.retry_every_s = retry_every_s
+        self.limits = limits
+        self._skip = set(imu_calibrated) | {s for s in SENSORS if calibration.accel_corrected(s)}
+        self._buf: dict[str, list[tuple[float, tuple[float, ...], tuple[float, ...],
+                                        tuple[float, ...]]]] = {s: [] for s in SENSORS}  # fmt: skip
+        self._t0: float | None = None
+        self._t_last_try: float | None = None
+        self.report = AccelSelfCalibrationReport()
+        self.fits: dict[str, AccelFit] = {}
+        self.done = all(s in self._skip for s in SENSORS)
+
+    def push_many(self, samples: list[Any]) -> bool:
+        """Buffer ``samples`` (``ImuSample``); may fit (a fraction of a second). Returns
+        :attr:`done`."""
+        for s in samples:
+            self.push(s)
+        return self.done
+
+    def push(self, sample: Any) -> None:
+        if self.done or sample.sensor not in self._buf:
+            return
+        if self._t0 is None:
+            self._t0 = float(sample.t)
+        t_end = self._t0 + self.preroll_s + FIT_S
+        if sample.t < t_end:
+            self._buf[sample.sensor].append((float(sample.t), sample.acc, sample.gyr, sample.mag))
+        if sample.sensor != UPPER:
+            return
+        since = sample.t - self._t0 - self.preroll_s
+        due = self._t_last_try is None or sample.t - self._t_last_try >= self.retry_every_s
+        final = sample.t >= t_end
+        if (due and since >= self.min_fit_s) or final:
+            self._t_last_try = float(sample.t)
+            self._attempt(final)
+
+    def _streams(self) -> dict[str, SensorStream]:
+        out = {}
+        for name, rows in self._buf.items():
+            t = np.array([r[0] for r in rows], dtype=np.float64)
+            acc, gyr, mag = (
+                np.array([r[k] for r in rows], dtype=np.float64).reshape(-1, 3) for k in (1, 2, 3)
+            )
+            o = np.argsort(t, kind="stable")
+            out[name] = SensorStream(t[o], acc[o], gyr[o], mag[o])
+        return out
+
+    def _attempt(self, final: bool) -> None:
+        report = fit_accelerometers(self._streams(), self._skip, self.limits)
+        self.report = report
+        applied = {n: f for n, f in report.fits.items() if f.applied}
+        if applied or final:
+            self.fits = applied
+            self.done = True
+            self._buf = {s: [] for s in SENSORS}

@@ -534,12 +534,19 @@ def _finite9(acc: Array, gyr: Array, mag: Array) -> bool:
 def _segment_frame(
     acc: Array, gyr: Array, mag: V3, calib: Array, aux: Array, k: int
 ) -> tuple[V3, V3, V3]:
-    """Stage: sensor ``k``'s raw readings in its segment frame: specific force (m/s²), rate
-    without the gyro bias and with the gyro's scale correction (rad/s) and field without the
-    hard iron (µT)."""
+    """Stage: sensor ``k``'s raw readings in its segment frame: specific force with the
+    accelerometer's correction (m/s²), rate without the gyro bias and with the gyro's scale
+    correction (rad/s) and field without the hard iron (µT)."""
     s2s = _load4(calib, Calib.S2S_U if k == 0 else Calib.S2S_L)
     bias = _load3(calib, Calib.BIAS_U if k == 0 else Calib.BIAS_L)
-    f = q_rotate(s2s, (acc[0], acc[1], acc[2]))
+    a = v_sub((acc[0], acc[1], acc[2]), _load3(calib, Calib.ACC_B + 3 * k))
+    o = Calib.ACC_M + 9 * k  # the accelerometer's correction (identity unless found live)
+    a = (
+        calib[o] * a[0] + calib[o + 1] * a[1] + calib[o + 2] * a[2],
+        calib[o + 3] * a[0] + calib[o + 4] * a[1] + calib[o + 5] * a[2],
+        calib[o + 6] * a[0] + calib[o + 7] * a[1] + calib[o + 8] * a[2],
+    )
+    f = q_rotate(s2s, a)
     g = v_sub((gyr[0], gyr[1], gyr[2]), bias)
     o = Calib.GYRO_M + 9 * k  # the gyro's scale and cross-axis correction
     g = (
@@ -1126,6 +1133,10 @@ def calibration_vector(calib: object) -> Array:
     v[Calib.BIAS_L : Calib.BIAS_L + 3] = calib.gyro_bias_lower_rad_s
     v[Calib.GYRO_M : Calib.GYRO_M + 9] = calib.gyro_matrix("upper").reshape(9)
     v[Calib.GYRO_M + 9 : Calib.GYRO_M + 18] = calib.gyro_matrix("lower").reshape(9)
+    v[Calib.ACC_M : Calib.ACC_M + 9] = calib.accel_matrix("upper").reshape(9)
+    v[Calib.ACC_M + 9 : Calib.ACC_M + 18] = calib.accel_matrix("lower").reshape(9)
+    v[Calib.ACC_B : Calib.ACC_B + 3] = calib.accel_bias("upper")
+    v[Calib.ACC_B + 3 : Calib.ACC_B + 6] = calib.accel_bias("lower")
     v[Calib.R_U : Calib.R_U + 3] = calib.upper_offset
     v[Calib.R_L : Calib.R_L + 3] = calib.lower_offset
     v[Calib.ELBOW : Calib.ELBOW + 3] = (0.0, 0.0, -calib.upper_length_m)

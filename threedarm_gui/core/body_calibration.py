@@ -18,6 +18,14 @@ identity. They come from the session's own magnetometer
 (:mod:`threedarm_gui.core.gyro_self_calibration`) and are a property of the sensor, not of
 the mounting.
 
+Accelerometers: ``accel_matrix_*`` (3, 3) and ``accel_bias_*_m_s2`` (3,) correct each
+sensor's readings, ``f = A (acc − b)`` in sensor axes (m/s²); None is no correction. The live
+app finds them from the arm's motion after the calibration
+(:mod:`threedarm_gui.core.accel_self_calibration`) and turns the still-pose quantities to
+the corrected readings (:func:`~threedarm_gui.core.accel_self_calibration.
+accel_corrected_calibration`); the tracker then applies them to every raw reading. A file's
+tracking corrects its readings before calibrating instead, and leaves these None.
+
 Clocks: ``lower_time_offset_s`` is how much later the forearm sensor stamps the same
 instant than the upper sensor (forearm stamp − upper stamp, s; each BLE link adds its own
 latency). The tracker subtracts it from the forearm's time stamps before pairing, so its
@@ -45,6 +53,8 @@ _STILL_KEYS = (
     "still_field_lower_uT",
 )
 _GYRO_KEYS = ("gyro_matrix_upper", "gyro_matrix_lower")
+_ACCEL_MATRIX_KEYS = ("accel_matrix_upper", "accel_matrix_lower")
+_ACCEL_BIAS_KEYS = ("accel_bias_upper_m_s2", "accel_bias_lower_m_s2")
 
 
 def _vec(values: Any, n: int, name: str) -> Array:
@@ -101,6 +111,11 @@ class BodyCalibration:
     #: Gyro scale and cross-axis corrections (3, 3), ``ω = M (gyro − bias)``; None: identity.
     gyro_matrix_upper: Array | None = None
     gyro_matrix_lower: Array | None = None
+    #: Accelerometer corrections, ``f = A (acc − b)`` (see module doc); None: none.
+    accel_matrix_upper: Array | None = None
+    accel_matrix_lower: Array | None = None
+    accel_bias_upper_m_s2: Array | None = None
+    accel_bias_lower_m_s2: Array | None = None
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
@@ -109,10 +124,14 @@ class BodyCalibration:
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0.0:
                 raise ValueError(f"{name} must be a positive length in metres, got {v!r}")
-        for name in _GYRO_KEYS:
+        for name in _GYRO_KEYS + _ACCEL_MATRIX_KEYS:
             m = getattr(self, name)
             if m is not None and (np.shape(m) != (3, 3) or not np.all(np.isfinite(m))):
                 raise ValueError(f"{name} must be a finite 3 × 3 matrix, got {m!r}")
+        for name in _ACCEL_BIAS_KEYS:
+            b = getattr(self, name)
+            if b is not None and (np.shape(b) != (3,) or not np.all(np.isfinite(b))):
+                raise ValueError(f"{name} must be 3 finite numbers, got {b!r}")
         if not math.isfinite(float(self.lower_time_offset_s)):
             raise ValueError(
                 f"lower_time_offset_s must be finite, got {self.lower_time_offset_s!r}"
@@ -122,6 +141,20 @@ class BodyCalibration:
         """The gyro correction (3, 3) of ``sensor`` (``upper`` or ``lower``), identity if none."""
         m = getattr(self, f"gyro_matrix_{sensor}")
         return np.eye(3) if m is None else np.asarray(m, dtype=np.float64)
+
+    def accel_matrix(self, sensor: str) -> Array:
+        """The accelerometer's matrix (3, 3) of ``sensor``, identity if none."""
+        m = getattr(self, f"accel_matrix_{sensor}")
+        return np.eye(3) if m is None else np.asarray(m, dtype=np.float64)
+
+    def accel_bias(self, sensor: str) -> Array:
+        """The accelerometer's offset (3,) m/s² of ``sensor``, zeros if none."""
+        b = getattr(self, f"accel_bias_{sensor}_m_s2")
+        return np.zeros(3) if b is None else np.asarray(b, dtype=np.float64)
+
+    def accel_corrected(self, sensor: str) -> bool:
+        """Whether the calibration corrects ``sensor``'s accelerometer."""
+        return getattr(self, f"accel_matrix_{sensor}") is not None
 
     @property
     def upper_offset(self) -> Array:
@@ -158,10 +191,14 @@ class BodyCalibration:
             val = getattr(self, key)
             if val is not None:
                 d[key] = [float(v) for v in val]
-        for key in _GYRO_KEYS:  # rows of the matrix
+        for key in _GYRO_KEYS + _ACCEL_MATRIX_KEYS:  # rows of the matrix
             val = getattr(self, key)
             if val is not None:
                 d[key] = [[float(v) for v in row] for row in np.asarray(val)]
+        for key in _ACCEL_BIAS_KEYS:
+            val = getattr(self, key)
+            if val is not None:
+                d[key] = [float(v) for v in val]
         for sensor in ("upper", "lower"):
             norm = float(getattr(self, f"mag_norm_{sensor}_uT"))
             if math.isfinite(norm):
@@ -210,7 +247,8 @@ class BodyCalibration:
                 # Absent in calibrations saved before the clock offset was kept: none.
                 lower_time_offset_s=float(d.get("lower_time_offset_s", 0.0)),
                 **{k: None if d.get(k) is None else _vec(d[k], 3, k) for k in _STILL_KEYS},
-                **{k: _matrix(d.get(k), k) for k in _GYRO_KEYS},
+                **{k: _matrix(d.get(k), k) for k in _GYRO_KEYS + _ACCEL_MATRIX_KEYS},
+                **{k: None if d.get(k) is None else _vec(d[k], 3, k) for k in _ACCEL_BIAS_KEYS},
             )
         except KeyError as exc:
             raise ValueError(f"calibration is missing the field {exc.args[0]!r}") from None

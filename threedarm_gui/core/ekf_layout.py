@@ -100,6 +100,8 @@ class Calib(Blocks):
     GYRO_M = 18  # gyro scale / cross-axis matrices, row-major, U then L: ω = M (gyro − bias)
     GATE_NORM = 2  # field-norm gate (fraction) once the hard iron is known, U and L
     GATE_DIP = 2  # field-dip gate (rad) once the hard iron is known, U and L
+    ACC_M = 18  # accelerometer matrices, row-major, U then L: f = A (acc − b)
+    ACC_B = 6  # accelerometer offsets (m/s², sensor axes), U then L
 
 
 N_CALIB = total(Calib)

@@ -581,7 +581,10 @@ def _per_sensor_states(
         (ps.gyr_l, ps.acc_l, ps.mag_l, calib.gyro_bias_lower_rad_s, calib.lower_sensor_to_segment),
     )
     for k, (gyr, acc, mag, bias, s2s) in enumerate(sensors):
-        rate = (gyr - bias) @ calib.gyro_matrix(("upper", "lower")[k]).T
+        name = ("upper", "lower")[k]
+        rate = (gyr - bias) @ calib.gyro_matrix(name).T
+        if calib.accel_corrected(name):
+            acc = (acc - calib.accel_bias(name)) @ calib.accel_matrix(name).T
         q_es = make_filter(config.filter, 1.0 / rate_hz, True).run(rate, acc, mag)
         if calib.method == "aligned" and config.calibration is None:
             ref = qt.average(q_es[settled] if settled.any() else q_es[still])

@@ -6,7 +6,9 @@ the wizard's accepted one (``apply``), and the headings refined from the elbow a
 or a still-pose calibration (``LiveElbowRefinement``, started here, taken over by the
 running tracker without a restart), and the gyros' scale errors fitted from the
 magnetometer beside that refinement (taken over the same way, kept when the headings are
-refined after them). A calibration is forgotten when new sensors connect.
+refined after them), and the accelerometers' errors fitted from the arm's motion (the
+calibration turned to the corrected readings, which the tracker then corrects; kept the same
+way). A calibration is forgotten when new sensors connect.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Any
 
 from PySide6.QtCore import QObject, Signal
 
+from threedarm_gui.core.accel_self_calibration import AccelFit, accel_corrected_calibration
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.calibration_session.report_json import REFINEMENT_KEY, wants_refinement
 from threedarm_gui.storage.calibration_store import CalibrationStore
@@ -26,6 +29,8 @@ from threedarm_gui.ui.live_session import LiveSession
 
 #: Where the quality report keeps the live gyro self-calibration's report.
 GYRO_KEY = "gyro_self_calibration"
+#: ... and the accelerometer self-calibration's.
+ACCEL_KEY = "accel_self_calibration"
 
 TrackerFactoryFor = Callable[[BodyCalibration | None], Callable[[], Tracker]]
 
@@ -47,17 +52,20 @@ class CalibrationState(QObject):
         self.quality: dict[str, Any] | None = None  # the wizard's quality report
         self.store: CalibrationStore | None = None  # the wizard's saved calibrations
         self._own_still_pose = False  # the calibration is the tracker's own still pose
+        self._accel_fits: dict[str, AccelFit] = {}  # applied to the current calibration
         self.refinement = LiveElbowRefinement(live, parent=self)
         self.refinement.status_changed.connect(self.progress)
         self.refinement.refined.connect(self._on_heading_refined)
         self.refinement.gave_up.connect(self.notice)
         self.refinement.gyro_calibrated.connect(self._on_gyro_calibrated)
+        self.refinement.accel_calibrated.connect(self._on_accel_calibrated)
         live.worker.calibrated.connect(self._on_calibrated)
 
     def forget(self) -> None:
         """New sensors: no calibration until the still pose or the wizard gives one."""
         self.calibration = None
         self.quality = None
+        self._accel_fits = {}
         self.refinement.stop()
 
     def apply(self, calibration: BodyCalibration, quality: dict[str, Any] | None) -> None:
@@ -66,6 +74,7 @@ class CalibrationState(QObject):
         self.calibration = calibration
         self.quality = quality
         self._own_still_pose = False
+        self._accel_fits = {}
         self.live.set_tracker_factory(self._factory_for(calibration))
         self._sync_sidecar()
         if wants_refinement(calibration, quality):
@@ -95,6 +104,7 @@ class CalibrationState(QObject):
         own = calibration is not self.calibration
         if own:
             self.quality = None  # the tracker's own still-pose calibration
+            self._accel_fits = {}
         self.calibration = calibration
         self._sync_sidecar()
         if own and wants_refinement(calibration, None):
@@ -106,6 +116,8 @@ class CalibrationState(QObject):
         quality = dict(self.quality or {})
         quality[REFINEMENT_KEY] = report
         calibration = self._with_gyro_matrices(calibration)
+        # The refiner started from the calibration before the accelerometer fit, if any.
+        calibration = accel_corrected_calibration(calibration, self._accel_fits)
         # Same sensors, same mounting, better heading: the running tracker takes it over
         # without a restart (a new tracker would need a new still pose and lose the arm).
         self.calibration = calibration
@@ -163,3 +175,21 @@ class CalibrationState(QObject):
             for name, fit in report.items() if fit.get("applied")
         )  # fmt: skip
         self.notice.emit(f"Gyro scale errors found from the magnetometer and removed: {sizes}.")
+
+    def _on_accel_calibrated(self, fits: dict[str, AccelFit], report: dict[str, Any]) -> None:
+        cal = self.calibration
+        if cal is None:
+            return
+        calibration = accel_corrected_calibration(cal, fits)
+        self._accel_fits = dict(fits)
+        self.calibration = calibration
+        self.quality = {**(self.quality or {}), ACCEL_KEY: report}
+        later = None if self._own_still_pose else calibration
+        self.live.update_calibration(calibration, self._factory_for(later))
+        self._sync_sidecar()
+        sizes = ", ".join(
+            f"{'upper arm' if name == 'upper' else 'forearm'} "
+            f"{float(max(abs(fit.bias_m_s2))):.2f} m/s²"
+            for name, fit in sorted(fits.items(), reverse=True)
+        )  # fmt: skip
+        self.notice.emit(f"Accelerometer offsets found from the arm's motion and removed: {sizes}.")

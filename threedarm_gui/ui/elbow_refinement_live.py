@@ -6,8 +6,10 @@ aligned mode the still pose cannot tell a strap turned about the arm from a magn
 the elbow's hinge can (:class:`~threedarm_gui.core.aligned_refinement.AlignedHeadingRefiner`,
 started when the tracker's still pose has calibrated it). Beside it, the
 gyros' scale errors are fitted from the magnetometer
-(:class:`~threedarm_gui.core.gyro_self_calibration.GyroSelfCalibrator`, as ``threedarm
-process`` does for a file). This
+(:class:`~threedarm_gui.core.gyro_self_calibration.GyroSelfCalibrator`) and the
+accelerometers' offsets and scale errors from the arm's motion
+(:class:`~threedarm_gui.core.accel_self_calibration.AccelSelfCalibrator`), as ``threedarm
+process`` does for a file. This
 module runs them on the live samples of a :class:`~threedarm_gui.ui.live_session.
 LiveSession` and hands the refined calibration back to the main window.
 
@@ -27,6 +29,7 @@ from typing import Any, Protocol
 import shiboken6
 from PySide6.QtCore import QObject, QTimer, Signal
 
+from threedarm_gui.core.accel_self_calibration import AccelSelfCalibrator
 from threedarm_gui.core.aligned_refinement import AlignedHeadingRefiner
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.calibration_session.report_json import (
@@ -58,7 +61,9 @@ class LiveElbowRefinement(QObject):
     ``refined(BodyCalibration, dict)`` (the refined calibration and its JSON report),
     ``gave_up(str)`` (why, after ``max_tracking_s`` without success),
     ``gyro_calibrated(dict, dict)`` (the applied ``gyro_matrix_*`` fields and the JSON
-    report, once the gyro self-calibration has decided and found one). ``refiner_options``
+    report, once the gyro self-calibration has decided and found one),
+    ``accel_calibrated(dict, dict)`` (sensor → applied ``AccelFit``, and the JSON report,
+    once the accelerometer self-calibration has found one). ``refiner_options``
     go to :class:`ElbowAxisRefiner` (``min_tracking_s``, ``retry_every_s``,
     ``max_tracking_s``, ``limits``).
     """
@@ -67,6 +72,7 @@ class LiveElbowRefinement(QObject):
     refined = Signal(object, dict)
     gave_up = Signal(str)
     gyro_calibrated = Signal(dict, dict)
+    accel_calibrated = Signal(dict, dict)
 
     def __init__(
         self,
@@ -85,7 +91,8 @@ class LiveElbowRefinement(QObject):
         self._pending: list[ImuSample] = []  # not yet handed to the refiner
         self._refiner: ElbowAxisRefiner | None = None
         self._gyro: GyroSelfCalibrator | None = None
-        self._future: Future[tuple[RefinerStatus | None, bool]] | None = None
+        self._accel: AccelSelfCalibrator | None = None
+        self._future: Future[tuple[RefinerStatus | None, bool, bool]] | None = None
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="elbow-refiner")
         self.status: RefinerStatus | None = None
         self.busy_s_max = 0.0  # longest batch in the executor (s), for the log / tests
@@ -102,6 +109,11 @@ class LiveElbowRefinement(QObject):
     def gyro_active(self) -> bool:
         """The gyro self-calibration is still collecting."""
         return self._gyro is not None
+
+    @property
+    def accel_active(self) -> bool:
+        """The accelerometer self-calibration is still collecting."""
+        return self._accel is not None
 
     @property
     def refiner(self) -> ElbowAxisRefiner | None:
@@ -124,6 +136,10 @@ class LiveElbowRefinement(QObject):
             calibration, preroll_s=self._preroll_s, imu_calibrated=imu_calibrated
         )
         self._gyro = None if gyro.done else gyro
+        accel = AccelSelfCalibrator(
+            calibration, preroll_s=self._preroll_s, imu_calibrated=imu_calibrated
+        )
+        self._accel = None if accel.done else accel
         self._pending = list(self._recent)
         self.status = None
         self._timer.start()
@@ -136,6 +152,7 @@ class LiveElbowRefinement(QObject):
             self._timer.stop()
         self._refiner = None
         self._gyro = None
+        self._accel = None
         self._pending = []
         self._future = None  # a running batch finishes on its own; its result is dropped
 
@@ -149,7 +166,7 @@ class LiveElbowRefinement(QObject):
         """Every live sample (loop thread): keep it, nothing more. The pre-roll is kept
         while a refinement runs too: a new one (the wizard's swing calibration replacing the
         refinement of the still pose taken meanwhile) needs the rest in the pose before it."""
-        if self._refiner is not None or self._gyro is not None:
+        if self._refiner is not None or self._gyro is not None or self._accel is not None:
             self._pending.append(sample)
         recent = self._recent
         recent.append(sample)
@@ -163,30 +180,31 @@ class LiveElbowRefinement(QObject):
                 return
             self._future = None
             self._finished(fut)
-        refiner, gyro = self._refiner, self._gyro
-        if refiner is None and gyro is None:
+        refiner, gyro, accel = self._refiner, self._gyro, self._accel
+        if refiner is None and gyro is None and accel is None:
             self.stop()
             return
         if not self._pending:
             return
         batch, self._pending = self._pending, []
-        self._future = self._executor.submit(self._push, refiner, gyro, batch)
+        self._future = self._executor.submit(self._push, refiner, gyro, accel, batch)
 
     def _push(
         self, refiner: ElbowAxisRefiner | None, gyro: GyroSelfCalibrator | None,
-        batch: list[ImuSample],
-    ) -> tuple[RefinerStatus | None, bool]:  # fmt: skip
+        accel: AccelSelfCalibrator | None, batch: list[ImuSample],
+    ) -> tuple[RefinerStatus | None, bool, bool]:  # fmt: skip
         import time
 
         t0 = time.perf_counter()
         status = refiner.push_many(batch) if refiner is not None else None
         gyro_done = gyro.push_many(batch) if gyro is not None else False
+        accel_done = accel.push_many(batch) if accel is not None else False
         self.busy_s_max = max(self.busy_s_max, time.perf_counter() - t0)
-        return status, gyro_done
+        return status, gyro_done, accel_done
 
-    def _finished(self, fut: Future[tuple[RefinerStatus | None, bool]]) -> None:
+    def _finished(self, fut: Future[tuple[RefinerStatus | None, bool, bool]]) -> None:
         try:
-            status, gyro_done = fut.result()
+            status, gyro_done, accel_done = fut.result()
         except Exception as exc:  # the refinements are optional: say so, keep tracking
             log.exception("heading refinement or gyro self-calibration failed")
             self.stop()
@@ -198,6 +216,12 @@ class LiveElbowRefinement(QObject):
             log.info("gyro self-calibration: %s", gyro.report.to_json())
             if gyro.matrices:
                 self.gyro_calibrated.emit(dict(gyro.matrices), gyro.report.to_json())
+        accel = self._accel
+        if accel_done and accel is not None:
+            self._accel = None
+            log.info("accelerometer self-calibration: %s", accel.report.to_json())
+            if accel.fits:
+                self.accel_calibrated.emit(dict(accel.fits), accel.report.to_json())
         refiner = self._refiner
         if refiner is None or status is None:
             return

@@ -1,0 +1,177 @@
+"""The accelerometer self-calibration live: the refinement's executor fits it on the samples
+after a calibration, the calibration state turns the calibration to the corrected readings
+(kept through a later heading refinement and gyro fit), and the main window on simulated
+sensors with datasheet errors ends up with corrections close to the simulator's truth."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from tests.live_samples import live_samples
+from threedarm_gui.core.accel_self_calibration import AccelFit
+from threedarm_gui.core.samples import ImuSample
+from threedarm_gui.core.still_pose import align_from_still_pose
+from threedarm_gui.sim import MovementSpec, Realism, SimConfig, simulate
+from threedarm_gui.sim.simulate import ArmSimulator
+from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement
+
+STILL_S = 10.0
+
+
+class _Session:
+    def __init__(self) -> None:
+        self.listeners: list[Any] = []
+        self.imu_calibration: dict[str, Any] = {}
+
+    def add_listener(self, f: Any) -> None:
+        self.listeners.append(f)
+
+    def remove_listener(self, f: Any) -> None:
+        self.listeners.remove(f)
+
+    def send(self, samples: list[ImuSample]) -> None:
+        for s in samples:
+            for f in self.listeners:
+                f(s)
+
+
+def _truth_bias(cfg: SimConfig) -> dict[str, np.ndarray]:
+    return {ch.name: ch.constants.accel_bias for ch in ArmSimulator(cfg).channels}
+
+
+def test_live_samples_give_the_accelerometer_offsets(qtbot: Any) -> None:
+    cfg = SimConfig(
+        movement=MovementSpec(kind="free"), seed=104, duration_s=STILL_S + 75.0,
+        realism=Realism(("imu",)),
+    )  # fmt: skip
+    res = simulate(cfg)
+    samples = live_samples(res.streams)
+    cal0 = align_from_still_pose(
+        res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
+    )
+    t_still_end = samples[0].t + STILL_S
+    session = _Session()
+    live = LiveElbowRefinement(session, poll_ms=10)
+    session.send([s for s in samples if s.t < t_still_end])  # only the pre-roll is kept
+    live.start(cal0)
+    assert live.accel_active
+    with qtbot.waitSignal(live.accel_calibrated, timeout=60000) as blocker:
+        session.send([s for s in samples if s.t >= t_still_end])
+    fits, report = blocker.args
+    truth = _truth_bias(cfg)
+    assert set(fits) == {"upper", "lower"}
+    for name, fit in fits.items():
+        assert isinstance(fit, AccelFit) and fit.applied
+        assert np.abs(fit.bias_m_s2 - truth[name]).max() < 0.05, (name, fit.bias_m_s2)
+        assert report[name]["applied"] and report[name]["bias_m_s2"] == fit.bias_m_s2.tolist()
+    qtbot.waitUntil(lambda: not live.accel_active, timeout=5000)
+    live.close()
+
+
+class _Signal:
+    def connect(self, f: Any) -> None:
+        pass
+
+
+def test_the_state_turns_the_calibration_and_keeps_it_through_later_results() -> None:
+    from threedarm_gui.ui.calibration_state import ACCEL_KEY, CalibrationState
+
+    cfg = SimConfig(
+        movement=MovementSpec(kind="free"), seed=104, duration_s=30.0, realism=Realism(("imu",))
+    )
+    res = simulate(cfg)
+    cal0 = align_from_still_pose(
+        res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
+    )
+
+    class _Recorder:
+        recording = False
+
+    class _Worker:
+        calibrated = _Signal()
+
+    class _Live(_Session):
+        recorder = _Recorder()
+        worker = _Worker()
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.updates: list[Any] = []
+
+        def update_calibration(self, calibration: Any, factory: Any) -> None:
+            self.updates.append(calibration)
+
+    live = _Live()
+    state = CalibrationState(live, lambda cal: lambda: None)  # type: ignore[arg-type,return-value]
+    state.calibration = cal0
+    notices: list[str] = []
+    state.notice.connect(notices.append)
+    fit = AccelFit(matrix=np.eye(3), bias_m_s2=np.array([0.3, -0.2, 0.1]), applied=True)
+    state._on_accel_calibrated({"upper": fit}, {"upper": {"applied": True}})
+    turned = live.updates[-1]
+    assert turned.accel_corrected("upper") and not turned.accel_corrected("lower")
+    assert not np.allclose(turned.upper_sensor_to_segment, cal0.upper_sensor_to_segment)
+    assert state.quality is not None and ACCEL_KEY in state.quality
+    assert notices[-1] == (
+        "Accelerometer offsets found from the arm's motion and removed: upper arm 0.30 m/s²."
+    )
+    # The gyro fit and a heading refinement that started from the calibration before it
+    # keep the correction.
+    state._on_gyro_calibrated({"gyro_matrix_upper": np.eye(3)}, {"upper": {"applied": True,
+                              "max_deviation_pct": 1.0}})  # fmt: skip
+    assert live.updates[-1].accel_corrected("upper")
+    refined = dataclasses.replace(cal0, lower_heading_offset_rad=0.1)
+    state._on_heading_refined(refined, {"heading_correction_deg": 1.0, "relative_heading_deg": 2.0})
+    last = live.updates[-1]
+    assert last.accel_corrected("upper") and last.lower_heading_offset_rad != 0.0
+    assert np.allclose(last.upper_sensor_to_segment, turned.upper_sensor_to_segment)
+    state.refinement.close()
+
+
+def test_the_app_removes_the_accelerometer_offsets_of_simulated_datasheet_sensors(
+    window: Any, loop: Any, monkeypatch: Any
+) -> None:
+    """The main window on simulated sensors with MPU-9250 datasheet errors: after the
+    tracker's own still pose the person moves freely; a minute later the running tracker's
+    calibration corrects both accelerometers, close to the simulator's true offsets."""
+    import asyncio
+
+    from tests.qt_support import wait_for
+    from threedarm_gui.ui.device_policy import DevicePolicy
+
+    made = DevicePolicy.new_sim_arm
+
+    def with_datasheet_errors(self: DevicePolicy, movement: str = "free") -> Any:
+        arm = made(self, movement)
+        arm.act(movement, still_s=self.still_s, realism=Realism(("imu",)))
+        return arm
+
+    monkeypatch.setattr(DevicePolicy, "new_sim_arm", with_datasheet_errors)
+
+    async def go() -> None:
+        await window.connect_simulated("free")
+        await wait_for(
+            lambda: (
+                window.calibration is not None
+                and window.calibration.accel_corrected("upper")
+                and window.calibration.accel_corrected("lower")
+            ),
+            120,
+            "the accelerometer corrections",
+        )
+
+    try:
+        loop.run_until_complete(asyncio.wait_for(go(), 150))
+    finally:
+        loop.run_until_complete(window.disconnect_sensors())
+    cal = window.calibration
+    sim = window.sim_arm._sim
+    for ch in sim.channels:
+        err = np.abs(cal.accel_bias(ch.name) - ch.constants.accel_bias).max()
+        assert err < 0.06, (ch.name, cal.accel_bias(ch.name), ch.constants.accel_bias)
+    assert any(n.startswith("Accelerometer offsets found") for n in window.notices), window.notices
+    assert window.calibration_quality["accel_self_calibration"]["upper"]["applied"]
+    assert not window.errors, window.errors
