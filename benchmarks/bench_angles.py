@@ -156,10 +156,11 @@ def profile_session(path: str) -> None:
     session = read_session(path)
     lap("read")
     side = str(session.meta.get("side", "right"))
-    streams, _ = accel_corrected_streams(session.streams)
-    cfg = tracking_setup(streams, TrackerConfig(side=side)).config
+    # The corrected readings replace the raw ones, as in the commands.
+    session = replace(session, streams=accel_corrected_streams(session.streams)[0])
+    cfg = tracking_setup(session.streams, TrackerConfig(side=side)).config
     lap("refine")  # accelerometers and gyros self-calibrated, refined, as the commands do
-    res = process_session(streams, cfg)
+    res = process_session(session.streams, cfg)
     lap("track")
     del session  # as the commands do before the angles
     a = joint_angles(res.q_upper, res.q_lower, side)

@@ -358,3 +358,23 @@ def test_the_cycle_check_catches_a_cycle(tmp_path: Path) -> None:
     assert graph["pkg.c"] == {"pkg.sub.a"}
     assert graph["pkg.d"] == {"pkg.cmd_x"}
     assert import_cycles(graph) == [["pkg.b", "pkg.sub", "pkg.sub.a"], ["pkg.cmd_x", "pkg.d"]]
+
+
+def test_the_entry_points_ask_for_one_blas_thread_before_numpy() -> None:
+    """``threedarm`` sets the BLAS thread count before any of its imports loads numpy (set
+    later, OpenBLAS has already started its threads), and a user's own setting wins."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, os; import threedarm_gui.cli.main; "
+        "assert 'numpy' not in sys.modules, 'numpy imported before the BLAS setting'; "
+        "print(os.environ['OPENBLAS_NUM_THREADS'])"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "1", out.stderr
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "2", out.stderr

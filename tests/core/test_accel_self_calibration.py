@@ -273,3 +273,22 @@ def test_the_live_calibrator_fits_what_the_file_fit_finds() -> None:
     # Sensors already corrected (or by an IMU calibration) are not fitted.
     assert AccelSelfCalibrator(accel_corrected_calibration(cal, live.fits)).done
     assert AccelSelfCalibrator(cal, imu_calibrated={"upper", "lower"}).done
+
+
+def test_bad_samples_are_left_out_of_the_fit() -> None:
+    """A NaN, an all-zero field and a saturated accelerometer sample change nothing."""
+    cfg = _config(("imu",), 21)
+    streams = simulate(cfg).streams
+    clean = fit_accelerometers(streams)
+    s = streams["lower"]
+    acc, mag = s.acc.copy(), s.mag.copy()
+    acc[3000, 1] = np.nan
+    mag[4000] = 0.0
+    acc[5000, 0] = 400.0
+    dirty = dict(streams, lower=dataclasses.replace(s, acc=acc, mag=mag))
+    report = fit_accelerometers(dirty)
+    for name in ("upper", "lower"):
+        assert report.fits[name].applied, report.fits[name].reason
+        assert np.isfinite(report.fits[name].bias_m_s2).all()
+        diff = report.fits[name].bias_m_s2 - clean.fits[name].bias_m_s2
+        assert np.abs(diff).max() < 0.01, name

@@ -16,9 +16,13 @@ import warnings
 from collections.abc import Iterator, Sequence
 from types import ModuleType
 
-from threedarm_gui import __version__
-from threedarm_gui.cli.commands import COMMANDS
-from threedarm_gui.cli.errors import UserError
+from threedarm_gui.blas_threads import one_blas_thread
+
+one_blas_thread()  # before any command imports numpy
+
+from threedarm_gui import __version__  # noqa: E402
+from threedarm_gui.cli.commands import COMMANDS  # noqa: E402
+from threedarm_gui.cli.errors import UserError  # noqa: E402
 
 __all__ = ["COMMANDS", "UserError", "build_parser", "command_module", "main"]
 

@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.screening import bad_samples
 from threedarm_gui.core.still_pose import heading_and_tilt
 from threedarm_gui.core.swing_calibration.joint_centre import _gamma
 from threedarm_gui.core.swing_calibration.phases import rest_gyro_bias
@@ -197,10 +198,21 @@ class _Data:
     window: int  # samples per smoothing window (correlated residuals)
 
 
+def _good(s: SensorStream) -> SensorStream:
+    """``s`` without the samples no sensor produces (NaN, a zero field, beyond the ranges):
+    the grid interpolates across them, and the gap mask leaves out a longer hole."""
+    bad = bad_samples(s.acc, s.gyr, s.mag)
+    if not bad.any():
+        return s
+    keep = ~bad
+    return SensorStream(s.t[keep], s.acc[keep], s.gyr[keep], s.mag[keep])
+
+
 def _prepare(streams: dict[str, SensorStream]) -> _Data | str:
     """The samples of the fit, or why there are none."""
     try:
-        grid = resample_streams({k: streams[k].until(streams[k].t[0] + FIT_S) for k in SENSORS})
+        span = {k: streams[k].until(streams[k].t[0] + FIT_S) for k in SENSORS}
+        grid = resample_streams({k: _good(v) for k, v in span.items()})
     except (CalibrationError, KeyError, IndexError) as exc:
         return str(exc) or "both sensors are needed"
     dt = grid.dt
@@ -508,7 +520,8 @@ def _refusal(
     big = float(np.max(np.abs(fit.bias_m_s2)))
     if calibrated:
         return "the sensor's readings are corrected by its IMU calibration"
-    if not (np.all(np.isfinite(fit.matrix)) and np.all(np.isfinite(fit.bias_m_s2))):
+    finite = np.all(np.isfinite(fit.matrix)) and np.all(np.isfinite(fit.bias_m_s2))
+    if not (finite and math.isfinite(report.residual_rms_m_s2) and math.isfinite(fit.chi2)):
         return "the fit did not converge"
     if report.residual_rms_m_s2 > lim.max_residual_m_s2:
         return (

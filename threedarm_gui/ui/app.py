@@ -210,6 +210,9 @@ def _exit_without_display(window: object, reason: str, headless: bool) -> NoRetu
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from threedarm_gui.blas_threads import one_blas_thread
+
+    one_blas_thread()  # numpy is first imported below, with the first numeric module
     args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     headless = args.record is not None
     if headless and not args.demo:

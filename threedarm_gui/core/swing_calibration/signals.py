@@ -117,20 +117,40 @@ def moving_average(x: Array, n: int) -> Array:
     return out
 
 
+def _savgol_rows(n: int, dt: float) -> tuple[Array, Array]:
+    """Savitzky–Golay weights (cubic, ``n`` points): rows (n, n) giving, for each position
+    of the window, the fitted value and its time derivative (per s) from the window's
+    samples. The centre row is the filter of the interior; the others serve the edges."""
+    k = np.arange(n, dtype=np.float64) - (n - 1) / 2
+    v = np.vander(k, 4, increasing=True)  # (n, 4): 1, k, k², k³
+    coef = np.linalg.pinv(v)  # (4, n): polynomial coefficients from the samples
+    value = v @ coef
+    dv = np.column_stack([np.zeros(n), np.ones(n), 2 * k, 3 * k**2]) @ coef / dt
+    return value, dv
+
+
 def smooth_and_derivative(x: Array, dt: float, window_s: float) -> tuple[Array, Array]:
     """Savitzky–Golay (cubic) smoothing of ``x`` (N, k) and its time derivative (units/s).
 
     The same window is used for both so that a signal and its derivative keep the same
-    bandwidth when they are combined (ω and ω̇ in the rigid-body relation).
+    bandwidth when they are combined (ω and ω̇ in the rigid-body relation). The edges are
+    the cubic fitted to the first and last window (``scipy.signal.savgol_filter``'s
+    ``mode="interp"``, which it equals to rounding; computed here with numpy and
+    ``scipy.ndimage``, since importing ``scipy.signal`` costs every command a third of a
+    second).
     """
-    # Imported here: scipy.signal takes about a second to import, and the batch tracking
-    # (the aligned refinement uses this module's grid) never smooths this way.
-    from scipy.signal import savgol_filter
+    from scipy.ndimage import correlate1d
 
+    x = np.asarray(x, dtype=np.float64)
     n = odd_window(window_s, dt, minimum=5)
     n = min(n, x.shape[0] - (1 - x.shape[0] % 2))
-    s: Array = savgol_filter(x, n, 3, deriv=0, axis=0, mode="interp")
-    d: Array = savgol_filter(x, n, 3, deriv=1, delta=dt, axis=0, mode="interp")
+    value, dv = _savgol_rows(n, dt)
+    h = n // 2
+    s: Array = correlate1d(x, value[h], axis=0, mode="nearest")
+    d: Array = correlate1d(x, dv[h], axis=0, mode="nearest")
+    if x.shape[0] >= n:  # the edges from the first and the last window's cubic
+        s[:h], d[:h] = value[:h] @ x[:n], dv[:h] @ x[:n]
+        s[-h:], d[-h:] = value[-h:] @ x[-n:], dv[-h:] @ x[-n:]
     return s, d
 
 
