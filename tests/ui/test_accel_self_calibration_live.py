@@ -10,32 +10,15 @@ from typing import Any
 
 import numpy as np
 
+from tests.fake_live_session import FakeLive, FakeSession, run_on_datasheet_sensors
 from tests.live_samples import live_samples
 from threedarm_gui.core.accel_self_calibration import AccelFit
-from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.core.still_pose import align_from_still_pose
 from threedarm_gui.sim import MovementSpec, Realism, SimConfig, simulate
 from threedarm_gui.sim.simulate import ArmSimulator
 from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement
 
 STILL_S = 10.0
-
-
-class _Session:
-    def __init__(self) -> None:
-        self.listeners: list[Any] = []
-        self.imu_calibration: dict[str, Any] = {}
-
-    def add_listener(self, f: Any) -> None:
-        self.listeners.append(f)
-
-    def remove_listener(self, f: Any) -> None:
-        self.listeners.remove(f)
-
-    def send(self, samples: list[ImuSample]) -> None:
-        for s in samples:
-            for f in self.listeners:
-                f(s)
 
 
 def _truth_bias(cfg: SimConfig) -> dict[str, np.ndarray]:
@@ -53,7 +36,7 @@ def test_live_samples_give_the_accelerometer_offsets(qtbot: Any) -> None:
         res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
     )
     t_still_end = samples[0].t + STILL_S
-    session = _Session()
+    session = FakeSession()
     live = LiveElbowRefinement(session, poll_ms=10)
     session.send([s for s in samples if s.t < t_still_end])  # only the pre-roll is kept
     live.start(cal0)
@@ -71,11 +54,6 @@ def test_live_samples_give_the_accelerometer_offsets(qtbot: Any) -> None:
     live.close()
 
 
-class _Signal:
-    def connect(self, f: Any) -> None:
-        pass
-
-
 def test_the_state_turns_the_calibration_and_keeps_it_through_later_results() -> None:
     from threedarm_gui.ui.calibration_state import ACCEL_KEY, CalibrationState
 
@@ -87,24 +65,7 @@ def test_the_state_turns_the_calibration_and_keeps_it_through_later_results() ->
         res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
     )
 
-    class _Recorder:
-        recording = False
-
-    class _Worker:
-        calibrated = _Signal()
-
-    class _Live(_Session):
-        recorder = _Recorder()
-        worker = _Worker()
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.updates: list[Any] = []
-
-        def update_calibration(self, calibration: Any, factory: Any) -> None:
-            self.updates.append(calibration)
-
-    live = _Live()
+    live = FakeLive()
     state = CalibrationState(live, lambda cal: lambda: None)  # type: ignore[arg-type,return-value]
     state.calibration = cal0
     notices: list[str] = []
@@ -137,36 +98,15 @@ def test_the_app_removes_the_accelerometer_offsets_of_simulated_datasheet_sensor
     """The main window on simulated sensors with MPU-9250 datasheet errors: after the
     tracker's own still pose the person moves freely; a minute later the running tracker's
     calibration corrects both accelerometers, close to the simulator's true offsets."""
-    import asyncio
-
-    from tests.qt_support import wait_for
-    from threedarm_gui.ui.device_policy import DevicePolicy
-
-    made = DevicePolicy.new_sim_arm
-
-    def with_datasheet_errors(self: DevicePolicy, movement: str = "free") -> Any:
-        arm = made(self, movement)
-        arm.act(movement, still_s=self.still_s, realism=Realism(("imu",)))
-        return arm
-
-    monkeypatch.setattr(DevicePolicy, "new_sim_arm", with_datasheet_errors)
-
-    async def go() -> None:
-        await window.connect_simulated("free")
-        await wait_for(
-            lambda: (
-                window.calibration is not None
-                and window.calibration.accel_corrected("upper")
-                and window.calibration.accel_corrected("lower")
-            ),
-            120,
-            "the accelerometer corrections",
-        )
-
-    try:
-        loop.run_until_complete(asyncio.wait_for(go(), 150))
-    finally:
-        loop.run_until_complete(window.disconnect_sensors())
+    run_on_datasheet_sensors(
+        window, loop, monkeypatch,
+        lambda: (
+            window.calibration is not None
+            and window.calibration.accel_corrected("upper")
+            and window.calibration.accel_corrected("lower")
+        ),
+        "the accelerometer corrections", 120,
+    )  # fmt: skip
     cal = window.calibration
     sim = window.sim_arm._sim
     for ch in sim.channels:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from tests.fake_live_session import FakeLive, FakeSession, run_on_datasheet_sensors
 from tests.live_samples import live_samples
 from threedarm_gui.core.gyro_self_calibration import (
     MODEL_ERROR,
@@ -22,23 +23,6 @@ from threedarm_gui.sim import MovementSpec, Realism, SimConfig, simulate
 from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement
 
 STILL_S = 10.0
-
-
-class _Session:
-    def __init__(self, imu_calibration: dict[str, Any] | None = None) -> None:
-        self.listeners: list[Any] = []
-        self.imu_calibration = imu_calibration or {}
-
-    def add_listener(self, f: Any) -> None:
-        self.listeners.append(f)
-
-    def remove_listener(self, f: Any) -> None:
-        self.listeners.remove(f)
-
-    def send(self, samples: list[ImuSample]) -> None:
-        for s in samples:
-            for f in self.listeners:
-                f(s)
 
 
 def _imu_session() -> tuple[Any, list[ImuSample]]:
@@ -59,7 +43,7 @@ def test_live_samples_give_the_files_gyro_matrices(qtbot: Any) -> None:
     t_still_end = samples[0].t + STILL_S
     file_cal, _ = self_calibrate_gyros(cal0, res.streams, t_still_end, STILL_S)
     assert file_cal.gyro_matrix_upper is not None and file_cal.gyro_matrix_lower is not None
-    session = _Session()
+    session = FakeSession()
     live = LiveElbowRefinement(session, poll_ms=10)
     session.send([s for s in samples if s.t < t_still_end])  # only the pre-roll is kept
     live.start(cal0)
@@ -87,7 +71,7 @@ def test_sensors_with_an_imu_calibration_are_left_to_it() -> None:
     given = dataclasses.replace(cal0, gyro_matrix_upper=np.eye(3))
     one = GyroSelfCalibrator(given, imu_calibrated={"lower"})
     assert one.done
-    live = LiveElbowRefinement(_Session({"upper": object(), "lower": object()}), poll_ms=10)
+    live = LiveElbowRefinement(FakeSession({"upper": object(), "lower": object()}), poll_ms=10)
     live.start(cal0)
     assert not live.gyro_active
     live.close()
@@ -103,24 +87,7 @@ def test_the_app_takes_the_matrices_and_keeps_them_through_a_heading_refinement(
         res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
     )
 
-    class _Recorder:
-        recording = False
-
-    class _Worker:
-        calibrated = _Signal()
-
-    class _Live(_Session):
-        recorder = _Recorder()
-        worker = _Worker()
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.updates: list[Any] = []
-
-        def update_calibration(self, calibration: Any, factory: Any) -> None:
-            self.updates.append(calibration)
-
-    live = _Live()
+    live = FakeLive()
     state = CalibrationState(live, lambda cal: lambda: None)  # type: ignore[arg-type,return-value]
     state.calibration = cal0
     m = np.diag([1.02, 0.98, 1.01])
@@ -137,47 +104,21 @@ def test_the_app_takes_the_matrices_and_keeps_them_through_a_heading_refinement(
     state.refinement.close()
 
 
-class _Signal:
-    def connect(self, f: Any) -> None:
-        pass
-
-
 def test_the_app_finds_the_gyro_errors_of_simulated_datasheet_sensors(
     window: Any, loop: Any, monkeypatch: Any
 ) -> None:
     """The main window on simulated sensors with MPU-9250 datasheet errors: after the
     tracker's own still pose the person moves freely; the gyro matrices reach the running
     tracker's calibration and come close to the inverse of the simulator's true errors."""
-    import asyncio
-
-    from tests.qt_support import wait_for
-    from threedarm_gui.ui.device_policy import DevicePolicy
-
-    made = DevicePolicy.new_sim_arm
-
-    def with_datasheet_errors(self: DevicePolicy, movement: str = "free") -> Any:
-        arm = made(self, movement)
-        arm.act(movement, still_s=self.still_s, realism=Realism(("imu",)))
-        return arm
-
-    monkeypatch.setattr(DevicePolicy, "new_sim_arm", with_datasheet_errors)
-
-    async def go() -> None:
-        await window.connect_simulated("free")
-        await wait_for(
-            lambda: (
-                window.calibration is not None
-                and window.calibration.gyro_matrix_upper is not None
-                and window.calibration.gyro_matrix_lower is not None
-            ),
-            90,
-            "the gyro matrices",
-        )
-
-    try:
-        loop.run_until_complete(asyncio.wait_for(go(), 120))
-    finally:
-        loop.run_until_complete(window.disconnect_sensors())
+    run_on_datasheet_sensors(
+        window, loop, monkeypatch,
+        lambda: (
+            window.calibration is not None
+            and window.calibration.gyro_matrix_upper is not None
+            and window.calibration.gyro_matrix_lower is not None
+        ),
+        "the gyro matrices", 90,
+    )  # fmt: skip
     cal = window.calibration
     sim = window.sim_arm._sim
     report = window.calibration_quality["gyro_self_calibration"]

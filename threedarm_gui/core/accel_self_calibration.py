@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.live_fit_buffer import LiveFitBuffer, LiveSelfCalibration
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
 from threedarm_gui.core.screening import bad_samples
 from threedarm_gui.core.still_pose import heading_and_tilt
@@ -625,7 +626,7 @@ def accel_corrected_calibration(
     return dataclasses.replace(calibration, **changes)
 
 
-class AccelSelfCalibrator:
+class AccelSelfCalibrator(LiveSelfCalibration):
     """Live: :func:`fit_accelerometers` on the raw samples that follow a calibration (as
     :func:`accel_corrected_streams` for a file). Feed it the samples from ``preroll_s``
     before the calibration on. From ``min_fit_s`` of upper-sensor time after the pre-roll,
@@ -650,54 +651,19 @@ class AccelSelfCalibrator:
         self.retry_every_s = retry_every_s
         self.limits = limits
         self._skip = set(imu_calibrated) | {s for s in SENSORS if calibration.accel_corrected(s)}
-        self._buf: dict[str, list[tuple[float, tuple[float, ...], tuple[float, ...],
-                                        tuple[float, ...]]]] = {s: [] for s in SENSORS}  # fmt: skip
-        self._t0: float | None = None
-        self._t_last_try: float | None = None
+        self._buf = LiveFitBuffer(
+            SENSORS, preroll_s=preroll_s, span_s=FIT_S, first_s=min_fit_s,
+            retry_every_s=retry_every_s,
+        )  # fmt: skip
         self.report = AccelSelfCalibrationReport()
         self.fits: dict[str, AccelFit] = {}
         self.done = all(s in self._skip for s in SENSORS)
 
-    def push_many(self, samples: list[Any]) -> bool:
-        """Buffer ``samples`` (``ImuSample``); may fit (a fraction of a second). Returns
-        :attr:`done`."""
-        for s in samples:
-            self.push(s)
-        return self.done
-
-    def push(self, sample: Any) -> None:
-        if self.done or sample.sensor not in self._buf:
-            return
-        if self._t0 is None:
-            self._t0 = float(sample.t)
-        t_end = self._t0 + self.preroll_s + FIT_S
-        if sample.t < t_end:
-            self._buf[sample.sensor].append((float(sample.t), sample.acc, sample.gyr, sample.mag))
-        if sample.sensor != UPPER:
-            return
-        since = sample.t - self._t0 - self.preroll_s
-        due = self._t_last_try is None or sample.t - self._t_last_try >= self.retry_every_s
-        final = sample.t >= t_end
-        if (due and since >= self.min_fit_s) or final:
-            self._t_last_try = float(sample.t)
-            self._attempt(final)
-
-    def _streams(self) -> dict[str, SensorStream]:
-        out = {}
-        for name, rows in self._buf.items():
-            t = np.array([r[0] for r in rows], dtype=np.float64)
-            acc, gyr, mag = (
-                np.array([r[k] for r in rows], dtype=np.float64).reshape(-1, 3) for k in (1, 2, 3)
-            )
-            o = np.argsort(t, kind="stable")
-            out[name] = SensorStream(t[o], acc[o], gyr[o], mag[o])
-        return out
-
     def _attempt(self, final: bool) -> None:
-        report = fit_accelerometers(self._streams(), self._skip, self.limits)
+        report = fit_accelerometers(self._buf.streams(), self._skip, self.limits)
         self.report = report
         applied = {n: f for n, f in report.fits.items() if f.applied}
         if applied or final:
             self.fits = applied
             self.done = True
-            self._buf = {s: [] for s in SENSORS}
+            self._buf.clear()

@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.live_fit_buffer import LiveFitBuffer, LiveSelfCalibration
 from threedarm_gui.core.samples import SensorStream
 
 Array = NDArray[np.float64]
@@ -345,7 +346,7 @@ def gyro_corrected_config(
     return dataclasses.replace(config, calibration=cal), report
 
 
-class GyroSelfCalibrator:
+class GyroSelfCalibrator(LiveSelfCalibration):
     """Live: :func:`fit_gyro_matrix` per sensor (as :func:`self_calibrate_gyros` for a
     file) on the samples that follow a calibration. Feed it
     the samples from ``preroll_s`` before the calibration on (the arm still in the pose:
@@ -367,53 +368,20 @@ class GyroSelfCalibrator:
         self.preroll_s = preroll_s
         self.retry_every_s = retry_every_s
         self.limits = limits
-        self._buf: dict[str, list[tuple[float, tuple[float, ...], tuple[float, ...]]]] = {
-            s: [] for s in SENSORS
-        }
-        self._t0: float | None = None
-        self._t_last_try: float | None = None
+        # The first try one retry interval after the pre-roll.
+        self._buf = LiveFitBuffer(
+            SENSORS, preroll_s=preroll_s, span_s=FIT_S, first_s=retry_every_s,
+            retry_every_s=retry_every_s,
+        )  # fmt: skip
         self.report = GyroSelfCalibrationReport()
         self.matrices: dict[str, Array] = {}
         self._open = {s for s in SENSORS if _needs_fit(calibration, s, imu_calibrated)}
         self.done = not self._open
 
-    def push_many(self, samples: list[Any]) -> bool:
-        """Buffer ``samples`` (``ImuSample``); may fit (up to about a second). Returns
-        :attr:`done`."""
-        for s in samples:
-            self.push(s)
-        return self.done
-
-    def push(self, sample: Any) -> None:
-        if self.done or sample.sensor not in self._buf:
-            return
-        if self._t0 is None:
-            self._t0 = float(sample.t)
-        t_end = self._t0 + self.preroll_s + FIT_S
-        if sample.t < t_end:
-            self._buf[sample.sensor].append((float(sample.t), sample.gyr, sample.mag))
-        if sample.sensor != SENSORS[0]:
-            return
-        due = self._t_last_try is None or sample.t - self._t_last_try >= self.retry_every_s
-        final = sample.t >= t_end
-        if (due and sample.t - self._t0 >= self.preroll_s + self.retry_every_s) or final:
-            self._t_last_try = float(sample.t)
-            self._attempt(final)
-
-    def _streams(self) -> dict[str, SensorStream]:
-        out = {}
-        for name in self._open:
-            rows = self._buf[name]
-            t = np.array([r[0] for r in rows], dtype=np.float64)
-            gyr = np.array([r[1] for r in rows], dtype=np.float64).reshape(-1, 3)
-            mag = np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 3)
-            out[name] = SensorStream(t, np.zeros_like(gyr), gyr, mag)
-        return out
-
     def _attempt(self, final: bool) -> None:
-        assert self._t0 is not None
-        t_still_end = self._t0 + self.preroll_s
-        for name, stream in self._streams().items():
+        assert self._buf.t0 is not None
+        t_still_end = self._buf.t0 + self.preroll_s
+        for name, stream in self._buf.streams(sorted(self._open)).items():
             bias = getattr(self.calibration, f"gyro_bias_{name}_rad_s")
             # The pre-roll is the rest: the fit's noise window is the settled half of a
             # still pose twice as long.
@@ -423,5 +391,5 @@ class GyroSelfCalibrator:
                 self.matrices[f"gyro_matrix_{name}"] = fit.matrix
             if fit.applied or final:
                 self._open.discard(name)
-                self._buf[name] = []
+                self._buf.rows[name] = []
         self.done = not self._open

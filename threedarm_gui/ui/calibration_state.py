@@ -164,12 +164,7 @@ class CalibrationState(QObject):
         cal = self.calibration
         if cal is None:
             return
-        calibration = dataclasses.replace(cal, **matrices)
-        self.calibration = calibration
-        self.quality = {**(self.quality or {}), GYRO_KEY: report}
-        later = None if self._own_still_pose else calibration
-        self.live.update_calibration(calibration, self._factory_for(later))
-        self._sync_sidecar()
+        self._take_over(dataclasses.replace(cal, **matrices), GYRO_KEY, report)
         sizes = ", ".join(
             f"{'upper arm' if name == 'upper' else 'forearm'} {fit['max_deviation_pct']:.1f} %"
             for name, fit in report.items() if fit.get("applied")
@@ -180,16 +175,21 @@ class CalibrationState(QObject):
         cal = self.calibration
         if cal is None:
             return
-        calibration = accel_corrected_calibration(cal, fits)
         self._accel_fits = dict(fits)
-        self.calibration = calibration
-        self.quality = {**(self.quality or {}), ACCEL_KEY: report}
-        later = None if self._own_still_pose else calibration
-        self.live.update_calibration(calibration, self._factory_for(later))
-        self._sync_sidecar()
+        self._take_over(accel_corrected_calibration(cal, fits), ACCEL_KEY, report)
         sizes = ", ".join(
             f"{'upper arm' if name == 'upper' else 'forearm'} "
             f"{float(max(abs(fit.bias_m_s2))):.2f} m/s²"
             for name, fit in sorted(fits.items(), reverse=True)
         )  # fmt: skip
         self.notice.emit(f"Accelerometer offsets found from the arm's motion and removed: {sizes}.")
+
+    def _take_over(self, calibration: BodyCalibration, key: str, report: dict[str, Any]) -> None:
+        """The running tracker takes ``calibration`` over without a restart (a sensor
+        correction found while tracking); ``report`` goes into the quality under ``key``."""
+        self.calibration = calibration
+        self.quality = {**(self.quality or {}), key: report}
+        # A restart after the tracker's own still pose takes a new still pose, as before.
+        later = None if self._own_still_pose else calibration
+        self.live.update_calibration(calibration, self._factory_for(later))
+        self._sync_sidecar()
