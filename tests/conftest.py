@@ -8,7 +8,14 @@ import os
 from collections.abc import Iterator
 from typing import Any
 
-import pytest
+from threedarm_gui.blas_threads import one_blas_thread
+
+# One BLAS thread per test process, as the app's entry points set it: with one pytest-xdist
+# worker per core, OpenBLAS's own threads spinning in one worker's fits starved the other
+# worker's event loop (a live test saw its simulated sensors fall silent for 1.7 s).
+one_blas_thread()
+
+import pytest  # noqa: E402
 
 pytest_plugins = ["pytester"]  # tests/test_ci_skips.py runs the rule below on a tiny suite
 
