@@ -90,7 +90,11 @@ def test_a_sensor_outage_is_marked_on_the_live_arm_and_plots(
         await wait_for(lambda: window.live.worker.phase == "tracking", 60, "calibration")
         await asyncio.sleep(1.5)
         # Measured: nothing is marked.
-        assert banner.isHidden() and view.mark_codes == (Validity.OK, Validity.OK)
+        assert banner.isHidden() and view.mark_codes == (Validity.OK, Validity.OK), (
+            banner.text(),
+            view.mark_codes,
+            window.live.worker.phase,
+        )
         assert plotted_spans() == []
         assert stripe_pixels(screenshot("measured")) < 20
 
@@ -99,7 +103,7 @@ def test_a_sensor_outage_is_marked_on_the_live_arm_and_plots(
         await wait_for(lambda: "position estimated" in banner.text(), 20, "the outage marked")
         await asyncio.sleep(1.0)
         text = banner.text()
-        assert banner.isVisible() and re.match(r"Forearm sensor: no data for \d+\.\d s", text)
+        assert banner.isVisible() and re.match(r"Forearm sensor: no data for \d+\.\d s", text), text
         assert "forearm position estimated" in text
         assert view.mark_codes == (Validity.OK, Validity.COASTING)
         assert Validity.COASTING in plotted_spans()
