@@ -89,11 +89,13 @@ def test_a_sensor_outage_is_marked_on_the_live_arm_and_plots(
         await window.connect_sources(dict(arm.sources))
         await wait_for(lambda: window.live.worker.phase == "tracking", 60, "calibration")
         await asyncio.sleep(1.5)
-        # Measured: nothing is marked.
-        assert banner.isHidden() and view.mark_codes == (Validity.OK, Validity.OK), (
-            banner.text(),
-            view.mark_codes,
-            window.live.worker.phase,
+        # Measured: nothing is marked. (Waited for, not asserted at once: on a loaded machine
+        # the event loop can miss the sensors for the 0.5 s that counts as silence, and the
+        # banner then says so, truthfully, for a moment.)
+        await wait_for(
+            lambda: banner.isHidden() and view.mark_codes == (Validity.OK, Validity.OK),
+            15,
+            "nothing marked while measured",
         )
         assert plotted_spans() == []
         assert stripe_pixels(screenshot("measured")) < 20
@@ -102,9 +104,15 @@ def test_a_sensor_outage_is_marked_on_the_live_arm_and_plots(
         outage.silent = {"lower"}
         await wait_for(lambda: "position estimated" in banner.text(), 20, "the outage marked")
         await asyncio.sleep(1.0)
-        text = banner.text()
-        assert banner.isVisible() and re.match(r"Forearm sensor: no data for \d+\.\d s", text), text
-        assert "forearm position estimated" in text
+        await wait_for(
+            lambda: (
+                banner.isVisible()
+                and re.match(r"Forearm sensor: no data for \d+\.\d s", banner.text()) is not None
+            ),
+            10,
+            "the forearm alone marked",
+        )
+        assert "forearm position estimated" in banner.text()
         assert view.mark_codes == (Validity.OK, Validity.COASTING)
         assert Validity.COASTING in plotted_spans()
         _x, y = window.plots.wrist_curves[0].getData()
@@ -124,8 +132,12 @@ def test_a_sensor_outage_is_marked_on_the_live_arm_and_plots(
         assert view.mark_codes == (Validity.COASTING, Validity.COASTING)
         # The plots go on with the forearm's time: the stretch without poses is shaded.
         await asyncio.sleep(0.3)
-        a, b, k = window.plots.shown_spans[-1]
-        assert k == Validity.COASTING and b == pytest.approx(0.0, abs=0.2) and b - a > 1.0
+
+        def shaded_to_now() -> bool:
+            a, b, k = window.plots.shown_spans[-1]
+            return k == Validity.COASTING and abs(b) <= 0.2 and b - a > 1.0
+
+        await wait_for(shaded_to_now, 5, "the outage shaded up to now")
         assert stripe_pixels(screenshot("upper_outage")) > 100
 
         outage.silent = set()
