@@ -3,6 +3,7 @@ GL tests skipped (at test time, once pytest-xvfb has started Xvfb) when no GL is
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,17 @@ QCoreApplication.setApplicationName("threedarm-gui-tests")
 def temp_settings(tmp_path: Path) -> Iterator[Path]:
     """Every test gets empty QSettings and test-mode standard paths."""
     yield from isolated_settings(tmp_path / "settings")
+
+
+@pytest.fixture(autouse=True)
+def collect_qt_garbage() -> Iterator[None]:
+    """After each test, the garbage it left (windows, refinements, their Qt objects in
+    reference cycles) is collected on this, the GUI thread. Left for later, a collection in
+    another thread (a report made in an executor) would destroy them there, which can
+    deadlock: once in CI the report-export test hung with its report thread blocked inside
+    matplotlib and the GUI thread idle, which is what that looks like (not proven)."""
+    yield
+    gc.collect()
 
 
 @pytest.fixture

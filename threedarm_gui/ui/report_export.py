@@ -10,6 +10,7 @@ command's one-line messages.
 from __future__ import annotations
 
 import asyncio
+import gc
 from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
@@ -100,6 +101,10 @@ class ReportExporter(QObject):
         self._report(f"Making the {kind} report of {session.name}…")
         try:
             loop = asyncio.get_running_loop()
+            # Collect the garbage here, on the GUI thread: a collection the report's
+            # thread runs (matplotlib allocates a lot) would otherwise destroy unreachable
+            # Qt objects there, which can deadlock (the likely cause of one hang in CI).
+            gc.collect()
             problem = await loop.run_in_executor(None, _run_report, session, out, kind)
         finally:
             self.busy = False
