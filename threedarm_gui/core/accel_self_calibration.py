@@ -229,7 +229,8 @@ def _prepare(streams: dict[str, SensorStream]) -> _Data | str:
         gam[s] = _gamma(w, wd)
         m_raw[s] = grid.mag[s]
         moving |= np.linalg.norm(w, axis=1) > MIN_RATE_RAD_S
-        # The magnetometer's noise: its spread over the steadiest second (the gyro's rest).
+        # The magnetometer's noise: its least spread over any second (a rest, where the
+        # field does not turn).
         mag = grid.mag[s]
         spread = moving_average(mag**2, n_still) - moving_average(mag, n_still) ** 2
         noise.append(math.sqrt(max(float(np.min(np.mean(spread, axis=1))), 0.0)))
@@ -505,7 +506,8 @@ def fit_accelerometers(
         )
         z_m = (fit.matrix - np.eye(3)) / np.hypot(fit.matrix_std, MODEL_ERROR)
         z_b = fit.bias_m_s2 / np.hypot(fit.bias_std_m_s2, MODEL_ERROR_BIAS_M_S2)
-        # Without the field the matrix is symmetric: its 6 entries, 9 degrees of freedom.
+        # Without the field the matrix is symmetric: its off-diagonal pairs count twice
+        # here, against the same 12-degree threshold (a stricter test).
         fit.chi2 = float(np.sum(z_m**2) + np.sum(z_b**2))
         fit.reason = _refusal(fit, report, lim, s in imu_calibrated)
         fit.applied = not fit.reason
