@@ -438,13 +438,30 @@ def _rederive_references(aux: Array, calib: Array, k: int) -> None:
     aux[Aux.REF_DIP + k] = math.asin(-v_dot(m, up) / mn)
 
 
+@_inline
+def _seed_hard_iron(aux: Array, calib: Array, params: Array) -> None:
+    """Before the first step: each hard iron the calibration knows (a file's own first
+    minutes, ``core.hard_iron_seed``) is removed from the field and the magnetic references
+    re-derived with it, so a restart after an early outage finds a field that passes its
+    gates. It is not taken as the fit's own: until the sphere fit, which keeps running, has
+    a solution, the heading updates keep the unknown hard iron's noise and the fixed gates
+    (near a magnetised object the seed is a sphere fitted to a field that is not one)."""
+    if not (params[Param.USE_HI] > 0.5 and calib[Calib.HAS_STILL] > 0.5):
+        return
+    for k in range(2):
+        if calib[Calib.HAS_HARD_IRON + k] > 0.5:
+            _store3(aux, Aux.HARD_IRON + 3 * k, _load3(calib, Calib.HARD_IRON + 3 * k))
+            _rederive_references(aux, calib, k)
+
+
 @jit
 def rederive_magnetic_references(aux: Array, calib: Array) -> None:
     """After a change of calibration: each sensor's view of GB and its field references, from
     the new calibration (and the hard iron, where already known)."""
     _reset_references(aux, calib)
     for k in range(2):
-        if aux[Aux.HI_VALID + k] > 0.5 and calib[Calib.HAS_STILL] > 0.5:
+        known = aux[Aux.HI_VALID + k] > 0.5 or calib[Calib.HAS_HARD_IRON + k] > 0.5
+        if known and calib[Calib.HAS_STILL] > 0.5:
             _rederive_references(aux, calib, k)
 
 
@@ -1012,6 +1029,7 @@ def ekf_step(
     first = aux[Aux.INIT] < 0.5
     if first:
         _reset_references(aux, calib)
+        _seed_hard_iron(aux, calib, params)
     # A sensor's sample is used only when all nine values are finite (the caller turns bad
     # and missing samples into NaN).
     ok_u = _finite9(acc_u, gyr_u, mag_u)
@@ -1137,6 +1155,11 @@ def calibration_vector(calib: object) -> Array:
     v[Calib.ACC_M + 9 : Calib.ACC_M + 18] = calib.accel_matrix("lower").reshape(9)
     v[Calib.ACC_B : Calib.ACC_B + 3] = calib.accel_bias("upper")
     v[Calib.ACC_B + 3 : Calib.ACC_B + 6] = calib.accel_bias("lower")
+    for k, sensor in enumerate(("upper", "lower")):
+        h = calib.hard_iron(sensor)
+        if h is not None:
+            v[Calib.HARD_IRON + 3 * k : Calib.HARD_IRON + 3 * k + 3] = h
+            v[Calib.HAS_HARD_IRON + k] = 1.0
     v[Calib.R_U : Calib.R_U + 3] = calib.upper_offset
     v[Calib.R_L : Calib.R_L + 3] = calib.lower_offset
     v[Calib.ELBOW : Calib.ELBOW + 3] = (0.0, 0.0, -calib.upper_length_m)

@@ -26,6 +26,12 @@ the corrected readings (:func:`~threedarm_gui.core.accel_self_calibration.
 accel_corrected_calibration`); the tracker then applies them to every raw reading. A file's
 tracking corrects its readings before calibrating instead, and leaves these None.
 
+Magnetometers: ``hard_iron_upper_uT`` / ``hard_iron_lower_uT`` (3,) are each sensor's hard
+iron (µT, sensor axes) as a file's first minutes give it
+(:mod:`threedarm_gui.core.hard_iron_seed`); the tracker removes it from the field from
+the first sample on, until its own sphere fit has a solution. None: not known before
+tracking (live, where the future is not there yet).
+
 Clocks: ``lower_time_offset_s`` is how much later the forearm sensor stamps the same
 instant than the upper sensor (forearm stamp − upper stamp, s; each BLE link adds its own
 latency). The tracker subtracts it from the forearm's time stamps before pairing, so its
@@ -55,6 +61,7 @@ _STILL_KEYS = (
 _GYRO_KEYS = ("gyro_matrix_upper", "gyro_matrix_lower")
 _ACCEL_MATRIX_KEYS = ("accel_matrix_upper", "accel_matrix_lower")
 _ACCEL_BIAS_KEYS = ("accel_bias_upper_m_s2", "accel_bias_lower_m_s2")
+_HARD_IRON_KEYS = ("hard_iron_upper_uT", "hard_iron_lower_uT")
 
 
 def _vec(values: Any, n: int, name: str) -> Array:
@@ -116,6 +123,9 @@ class BodyCalibration:
     accel_matrix_lower: Array | None = None
     accel_bias_upper_m_s2: Array | None = None
     accel_bias_lower_m_s2: Array | None = None
+    #: Hard iron (µT, sensor axes) known before tracking (see module doc); None: unknown.
+    hard_iron_upper_uT: Array | None = None
+    hard_iron_lower_uT: Array | None = None
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
@@ -128,7 +138,7 @@ class BodyCalibration:
             m = getattr(self, name)
             if m is not None and (np.shape(m) != (3, 3) or not np.all(np.isfinite(m))):
                 raise ValueError(f"{name} must be a finite 3 × 3 matrix, got {m!r}")
-        for name in _ACCEL_BIAS_KEYS:
+        for name in _ACCEL_BIAS_KEYS + _HARD_IRON_KEYS:
             b = getattr(self, name)
             if b is not None and (np.shape(b) != (3,) or not np.all(np.isfinite(b))):
                 raise ValueError(f"{name} must be 3 finite numbers, got {b!r}")
@@ -151,6 +161,11 @@ class BodyCalibration:
         """The accelerometer's offset (3,) m/s² of ``sensor``, zeros if none."""
         b = getattr(self, f"accel_bias_{sensor}_m_s2")
         return np.zeros(3) if b is None else np.asarray(b, dtype=np.float64)
+
+    def hard_iron(self, sensor: str) -> Array | None:
+        """``sensor``'s hard iron (3,) µT known before tracking, or None."""
+        h = getattr(self, f"hard_iron_{sensor}_uT")
+        return None if h is None else np.asarray(h, dtype=np.float64)
 
     def accel_corrected(self, sensor: str) -> bool:
         """Whether the calibration corrects ``sensor``'s accelerometer."""
@@ -195,7 +210,7 @@ class BodyCalibration:
             val = getattr(self, key)
             if val is not None:
                 d[key] = [[float(v) for v in row] for row in np.asarray(val)]
-        for key in _ACCEL_BIAS_KEYS:
+        for key in _ACCEL_BIAS_KEYS + _HARD_IRON_KEYS:
             val = getattr(self, key)
             if val is not None:
                 d[key] = [float(v) for v in val]
@@ -248,7 +263,10 @@ class BodyCalibration:
                 lower_time_offset_s=float(d.get("lower_time_offset_s", 0.0)),
                 **{k: None if d.get(k) is None else _vec(d[k], 3, k) for k in _STILL_KEYS},
                 **{k: _matrix(d.get(k), k) for k in _GYRO_KEYS + _ACCEL_MATRIX_KEYS},
-                **{k: None if d.get(k) is None else _vec(d[k], 3, k) for k in _ACCEL_BIAS_KEYS},
+                **{
+                    k: None if d.get(k) is None else _vec(d[k], 3, k)
+                    for k in _ACCEL_BIAS_KEYS + _HARD_IRON_KEYS
+                },
             )
         except KeyError as exc:
             raise ValueError(f"calibration is missing the field {exc.args[0]!r}") from None

@@ -102,6 +102,8 @@ class Calib(Blocks):
     GATE_DIP = 2  # field-dip gate (rad) once the hard iron is known, U and L
     ACC_M = 18  # accelerometer matrices, row-major, U then L: f = A (acc − b)
     ACC_B = 6  # accelerometer offsets (m/s², sensor axes), U then L
+    HARD_IRON = 6  # hard iron known before tracking (µT, sensor axes), U then L
+    HAS_HARD_IRON = 2  # whether each is known (1.0) or left to the sphere fit (0.0)
 
 
 N_CALIB = total(Calib)

@@ -1,6 +1,6 @@
 """What a file's tracking runs before the EKF, in one place (``threedarm process``, replay,
-the benchmarks): the aligned mode's refinement from the elbow, then the gyro
-self-calibration from the magnetometer."""
+the benchmarks): the aligned mode's refinement from the elbow, the gyro self-calibration
+from the magnetometer, then each magnetometer's hard iron from the first minutes."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from threedarm_gui.core.gyro_self_calibration import (
     GyroSelfCalibrationReport,
     gyro_corrected_config,
 )
+from threedarm_gui.core.hard_iron_seed import hard_iron_seeded_config
 from threedarm_gui.core.pipeline import TrackerConfig
 from threedarm_gui.core.samples import SensorStream
 
@@ -32,8 +33,9 @@ def tracking_setup(
     imu_calibrated: Collection[str] = (),
     self_calibrate: bool = True,
 ) -> TrackingSetup:
-    """``config`` refined (:func:`refined_config`) and gyro-corrected
-    (:func:`gyro_corrected_config`) from ``streams``; ``imu_calibrated``: the sensors whose
+    """``config`` refined (:func:`refined_config`), gyro-corrected
+    (:func:`gyro_corrected_config`) and with the hard irons known from the start
+    (:func:`hard_iron_seeded_config`) from ``streams``; ``imu_calibrated``: the sensors whose
     samples an IMU calibration corrected (their gyros are not self-calibrated);
     ``self_calibrate`` False: no gyro self-calibration at all. (The accelerometers'
     self-calibration, :func:`~threedarm_gui.core.accel_self_calibration.accel_corrected_streams`,
@@ -42,4 +44,5 @@ def tracking_setup(
     gyro = None
     if self_calibrate:
         cfg, gyro = gyro_corrected_config(streams, cfg, imu_calibrated)
+    cfg = hard_iron_seeded_config(streams, cfg)
     return TrackingSetup(cfg, heading, gyro)
