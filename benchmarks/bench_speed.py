@@ -176,9 +176,12 @@ def time_kernels(streams: dict, kernels: dict[str, object]) -> dict[str, float]:
             out = np.empty((len(ps.t), 8))
             cal = k.calibration_vector(calib)  # type: ignore[attr-defined]
             par = k.ArmEkfParams().vector(50.0)  # type: ignore[attr-defined]
-            extra = []  # later kernels also write per-sample flags
-            if k.ekf_run.py_func.__code__.co_argcount > 14:  # type: ignore[attr-defined]
+            extra = []  # later kernels also write per-sample flags, then variances
+            argc = k.ekf_run.py_func.__code__.co_argcount  # type: ignore[attr-defined]
+            if argc > 14:
                 extra.append(np.zeros(len(ps.t)))
+            if argc > 15:
+                extra.append(np.zeros((0, 2), dtype=np.float32))
             t0 = time.perf_counter()
             k.ekf_run(x, p, aux, *data, cal, par, float("nan"), out, *extra)  # type: ignore[attr-defined]
             best[name] = min(best[name], time.perf_counter() - t0)

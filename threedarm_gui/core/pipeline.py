@@ -16,9 +16,12 @@ same bad samples (:mod:`threedarm_gui.core.screening`: a bad upper sample become
 forearm sample is dropped before pairing), run the same compiled EKF step
 (:func:`threedarm_gui.core.arm_ekf.ekf_step`, which coasts a segment whose sample is NaN and
 splits a step over a gap) and the same kinematic chain, and a test checks that they agree
-sample for sample. The only difference is live-only: when one sensor's samples arrive later
-than ``max_wait_s`` (of the other sensor's time) the streaming path stops waiting and
-treats them as missing, where the batch path would still have them.
+sample for sample. Two differences: live, when one sensor's samples arrive later than
+``max_wait_s`` (of the other sensor's time) the streaming path stops waiting and treats them
+as missing, where the batch path would still have them; in a file, the batch path smooths
+each outage with a backward run of the same EKF (``TrackerConfig.smooth_outages``,
+:mod:`threedarm_gui.core.outage_smoothing`), which changes only the rows where a segment
+coasted or re-acquired.
 """
 
 from __future__ import annotations
@@ -86,6 +89,10 @@ class TrackerConfig:
     #: The forearm sensor is interpolated across at most this much time (s), and held for
     #: half of it at the ends of its stream; elsewhere it is missing.
     max_interp_s: float = 0.06
+    #: Batch only: smooth each outage with a backward run of the EKF
+    #: (:mod:`threedarm_gui.core.outage_smoothing`); the streaming path has no future to
+    #: run back from.
+    smooth_outages: bool = True
 
     def __post_init__(self) -> None:
         if self.filter not in FILTERS:
@@ -483,19 +490,30 @@ class _EkfRunner:
         self.calib_vec = arm_ekf.calibration_vector(new)
         arm_ekf.rederive_magnetic_references(self.aux, self.calib_vec)
 
-    def run(self, ps: PairedStreams) -> tuple[Array, NDArray[np.int64]]:
-        """All rows: segment orientations (N, N_OUT) and ``STEP_*`` flags (N,)."""
-        out = np.empty((ps.t.shape[0], arm_ekf.N_OUT))
-        flags = np.zeros(ps.t.shape[0])
+    def run(
+        self, ps: PairedStreams, smooth_outages: bool = False
+    ) -> tuple[Array, NDArray[np.int64]]:
+        """All rows: segment orientations (N, N_OUT) and ``STEP_*`` flags (N,);
+        ``smooth_outages``: blend in a backward run around each outage
+        (:func:`~threedarm_gui.core.outage_smoothing.smooth_outages`)."""
+        n = ps.t.shape[0]
+        out = np.empty((n, arm_ekf.N_OUT))
+        flags = np.zeros(n)
+        var = np.empty((n if smooth_outages else 0, 2), dtype=np.float32)
         c = np.ascontiguousarray
         arm_ekf.ekf_run(
             self.x, self.p, self.aux, c(ps.t), c(ps.acc_u), c(ps.gyr_u), c(ps.mag_u),
             c(ps.acc_l), c(ps.gyr_l), c(ps.mag_l), self.calib_vec, self.params_vec,
-            self.t_prev, out, flags,
+            self.t_prev, out, flags, var,
         )  # fmt: skip
-        if ps.t.shape[0]:
+        if n:
             self.t_prev = float(ps.t[-1])
-        return out, flags.astype(np.int64)
+        iflags = flags.astype(np.int64)
+        if smooth_outages:
+            from threedarm_gui.core.outage_smoothing import smooth_outages as smooth
+
+            smooth(ps, out, var, iflags, self.calib_vec, self.params_vec, self.aux)
+        return out, iflags
 
 
 def _rate_from(t: Array) -> float:
@@ -533,7 +551,9 @@ def process_session(streams: dict[str, SensorStream], config: TrackerConfig) -> 
         states = _per_sensor_states(_held(paired), calib, config, rate)
         flags = np.zeros(len(t), dtype=np.int64)
     else:
-        states, flags = _EkfRunner(calib, config.ekf_params(), rate).run(paired)
+        states, flags = _EkfRunner(calib, config.ekf_params(), rate).run(
+            paired, config.smooth_outages
+        )
     del paired  # the paired readings (six (N, 3) arrays) are not needed any more
     # Contiguous (N, 4) each: the row loops of core.quaternion would copy the strided
     # columns of the state table again for every product and rotation.

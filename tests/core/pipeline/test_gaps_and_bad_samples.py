@@ -91,17 +91,26 @@ def test_live_and_batch_agree_with_gaps_and_bad_samples(session) -> None:
     streams["upper"] = with_bad_sample(cut(streams["upper"], 30.0, 30.8), 35.0, "gyr", np.nan)
     streams = {k: cut(cut(v, 36.0, 36.4), 38.0, 45.0) for k, v in streams.items()}
     cfg = TrackerConfig()
-    batch = process_session(streams, cfg)
+    # The batch path's only extra is the outage smoothing, which needs the future.
+    batch = process_session(streams, TrackerConfig(smooth_outages=False))
     tracker = ArmTracker(cfg)
     poses = []
     for s in merge_samples(streams):
         poses += tracker.push(s)
     poses += tracker.flush()
     assert len(poses) == len(batch)
-    np.testing.assert_allclose(np.array([p.wrist for p in poses]), batch.wrist, atol=1e-9)
+    live_wrist = np.array([p.wrist for p in poses])
+    np.testing.assert_allclose(live_wrist, batch.wrist, atol=1e-9)
     np.testing.assert_array_equal([p.step_flags for p in poses], batch.step_flags)
     np.testing.assert_array_equal([p.outlier for p in poses], batch.outlier)
     assert batch.outlier.sum() == 2
+    # With it, only the rows where a segment coasted or re-acquired change.
+    smoothed = process_session(streams, cfg)
+    np.testing.assert_array_equal(smoothed.step_flags, batch.step_flags)
+    uncertain = (batch.step_flags & (lay.STEP_COAST_U | lay.STEP_COAST_L
+                                     | lay.STEP_REACQ_U | lay.STEP_REACQ_L)) != 0  # fmt: skip
+    np.testing.assert_allclose(smoothed.wrist[~uncertain], live_wrist[~uncertain], atol=1e-9)
+    assert np.abs(smoothed.wrist[uncertain] - live_wrist[uncertain]).max() > 1e-3
     flags = batch.step_flags
     assert np.any(flags & lay.STEP_GAP) and np.any(flags & lay.STEP_COAST_L)
     # The upper gap has rows of its own, on the forearm's times, as live.
