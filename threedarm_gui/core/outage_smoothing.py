@@ -27,7 +27,7 @@ ended with, held fixed.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,10 +44,21 @@ from threedarm_gui.core.ekf_layout import (
     State,
 )
 
-if TYPE_CHECKING:
-    from threedarm_gui.core.pipeline import PairedStreams
-
 Array = NDArray[np.float64]
+
+
+class PairedStreams(Protocol):
+    """Both sensors' readings on one time line (``core.pipeline.PairedStreams``): ``t``
+    (N,) s, then (N, 3) arrays in sensor axes (m/s², rad/s, µT), NaN rows where missing."""
+
+    t: Array
+    acc_u: Array
+    gyr_u: Array
+    mag_u: Array
+    acc_l: Array
+    gyr_l: Array
+    mag_l: Array
+
 
 #: s after an outage's last coasting row where the backward run's state is taken from the
 #: forward run: past the longest the forward run marks a segment settling (``settle_max_s``).

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from threedarm_gui.core import arm_ekf
+from threedarm_gui.core import arm_ekf, outage_smoothing
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.body_calibration import BodyCalibration
@@ -510,9 +510,9 @@ class _EkfRunner:
             self.t_prev = float(ps.t[-1])
         iflags = flags.astype(np.int64)
         if smooth_outages:
-            from threedarm_gui.core.outage_smoothing import smooth_outages as smooth
-
-            smooth(ps, out, var, iflags, self.calib_vec, self.params_vec, self.aux)
+            outage_smoothing.smooth_outages(
+                ps, out, var, iflags, self.calib_vec, self.params_vec, self.aux
+            )
         return out, iflags
 
 
