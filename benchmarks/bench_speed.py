@@ -182,6 +182,8 @@ def time_kernels(streams: dict, kernels: dict[str, object]) -> dict[str, float]:
                 extra.append(np.zeros(len(ps.t)))
             if argc > 15:
                 extra.append(np.zeros((0, 2), dtype=np.float32))
+            if argc > 16:
+                extra.append(0)
             t0 = time.perf_counter()
             k.ekf_run(x, p, aux, *data, cal, par, float("nan"), out, *extra)  # type: ignore[attr-defined]
             best[name] = min(best[name], time.perf_counter() - t0)

@@ -1107,11 +1107,15 @@ def ekf_run(
     out: Array,
     flags: Array,
     var: NDArray[np.float32],
+    var_flags: int,
 ) -> None:
     """Batch: :func:`ekf_step` for every row; writes the segment orientations (N, N_OUT),
     q_U then q_L, into ``out``, each step's ``STEP_*`` flags (N,) into ``flags`` and, when
     ``var`` has N rows (pass (0, 2) for none), each segment's orientation variance (the
-    trace of its 4×4 block of P; (N, 2), U then L) into ``var``."""
+    trace of its 4×4 block of P; (N, 2), U then L) into ``var``: on every row for
+    ``var_flags`` −1, else on the rows with one of the ``STEP_*`` bits ``var_flags`` (the
+    other rows are left as they are, so an ``np.empty`` table for the outage smoothing's
+    coasting and re-acquiring rows costs no memory on a session without outages)."""
     with_var = var.shape[0] == t.shape[0]
     for i in range(t.shape[0]):
         dt = t[i] - t_prev if t_prev == t_prev else 0.0
@@ -1123,7 +1127,7 @@ def ekf_run(
             out[i, j] = x[_seg(0) + j]
             out[i, 4 + j] = x[_seg(1) + j]
         flags[i] = aux[Aux.FLAGS]
-        if with_var:
+        if with_var and (var_flags < 0 or int(aux[Aux.FLAGS]) & var_flags):
             for k in range(2):
                 o = _seg(k)
                 var[i, k] = p[o, o] + p[o + 1, o + 1] + p[o + 2, o + 2] + p[o + 3, o + 3]

@@ -20,8 +20,8 @@ the lever-arm terms stay as they are). The backward run is therefore the forward
 the rows in reverse order with the time line negated (still ascending), the gyro readings
 negated, and the calibration's gyro biases negated (``ω = M (gyro − b)`` reversed is
 ``M (−gyro + b)``). It starts from the forward run's state a few seconds after the outage
-(plus a short burn-in for the low-pass and rate memory), with the hard iron the forward run
-ended with, held fixed.
+(plus a short burn-in for the low-pass and rate memory), with the orientation variance of
+the forward run's last normal step and the hard iron it ended with, held fixed.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.ekf_layout import (
     STEP_COAST_L,
     STEP_COAST_U,
+    STEP_REACQ_L,
     STEP_REACQ_U,
     Aux,
     Calib,
@@ -45,6 +46,9 @@ from threedarm_gui.core.ekf_layout import (
 )
 
 Array = NDArray[np.float64]
+
+#: The forward run's rows whose variances the smoothing reads.
+UNCERTAIN = STEP_COAST_U | STEP_COAST_L | STEP_REACQ_U | STEP_REACQ_L
 
 
 class PairedStreams(Protocol):
@@ -147,7 +151,7 @@ def backward_run(
         x, p, aux0.copy(), c(-ps.t[rows]),
         c(ps.acc_u[rows]), c(-ps.gyr_u[rows]), c(ps.mag_u[rows]),
         c(ps.acc_l[rows]), c(-ps.gyr_l[rows]), c(ps.mag_l[rows]),
-        cal_b, par_b, math.nan, out, np.zeros(n), var,
+        cal_b, par_b, math.nan, out, np.zeros(n), var, -1,
     )  # fmt: skip
     return out[::-1], var[::-1]
 
@@ -162,15 +166,19 @@ def smooth_outages(
     aux_end: Array,
 ) -> int:
     """Blend a backward run into ``states`` (N, N_OUT) in place around every outage (see the
-    module doc); ``var`` (N, 2) the forward run's orientation variances, ``flags`` its
+    module doc); ``var`` (N, 2) the forward run's orientation variances (read on the rows
+    where a segment coasted or re-acquired only), ``flags`` its
     ``STEP_*`` flags, ``calib`` / ``params`` its kernel vectors, ``aux_end`` its auxiliary
     state after the last row. Returns the number of backward runs."""
     windows = outage_windows(ps.t, flags)
     if not windows:
         return 0
     vectors = backward_kernel_vectors(calib, params, aux_end)
+    # The forward run's variance where it is settled (its last normal step's), for the
+    # backward runs' start: the forward run writes its variances on uncertain rows only.
+    var_settled = np.asarray(aux_end[Aux.SETTLE_REF : Aux.SETTLE_REF + 2], dtype=np.float32)
     for first, last in windows:
-        out, var_b = backward_run(ps, first, last, states[last], var[last], vectors)
+        out, var_b = backward_run(ps, first, last, states[last], var_settled, vectors)
         f = flags[first : last + 1]
         for k, cols in enumerate((arm_ekf.OUT_Q_U, arm_ekf.OUT_Q_L)):
             pick = np.flatnonzero((f & ((STEP_COAST_U | STEP_REACQ_U) << k)) != 0)

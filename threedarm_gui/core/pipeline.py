@@ -504,7 +504,7 @@ class _EkfRunner:
         arm_ekf.ekf_run(
             self.x, self.p, self.aux, c(ps.t), c(ps.acc_u), c(ps.gyr_u), c(ps.mag_u),
             c(ps.acc_l), c(ps.gyr_l), c(ps.mag_l), self.calib_vec, self.params_vec,
-            self.t_prev, out, flags, var,
+            self.t_prev, out, flags, var, outage_smoothing.UNCERTAIN,
         )  # fmt: skip
         if n:
             self.t_prev = float(ps.t[-1])
