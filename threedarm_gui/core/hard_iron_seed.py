@@ -69,15 +69,17 @@ def first_hard_iron(
     if len(t) < SOLVE_EVERY:
         return None
     # Decay exp(-(t_now - t_i)/tau): weights exp((t_i - t0)/tau); the solution and the
-    # spread test are unchanged by the common factor exp(-(t_now - t0)/tau).
+    # spread test are unchanged by the common factor exp(-(t_now - t0)/tau). Summed block
+    # by block (no (N, 4, 4) table).
     w = np.exp((t - t[0]) / tau_s)
-    phi = np.column_stack([2.0 * m, np.ones(len(t))])  # (N, 4)
-    y = np.einsum("ij,ij->i", m, m)
-    s_cum = np.cumsum(w[:, None, None] * phi[:, :, None] * phi[:, None, :], axis=0)
-    g_cum = np.cumsum((w * y)[:, None] * phi, axis=0)
     need = (min_spread * field_norm_uT) ** 2
-    for j in range(SOLVE_EVERY - 1, len(t), SOLVE_EVERY):
-        s, g = s_cum[j], g_cum[j]
+    s = np.zeros((4, 4))
+    g = np.zeros(4)
+    for j in range(0, len(t) - SOLVE_EVERY + 1, SOLVE_EVERY):
+        mb, wb = m[j : j + SOLVE_EVERY], w[j : j + SOLVE_EVERY]
+        phi = np.column_stack([2.0 * mb, np.ones(len(mb))])  # (SOLVE_EVERY, 4)
+        s += phi.T @ (wb[:, None] * phi)
+        g += phi.T @ (wb * np.einsum("ij,ij->i", mb, mb))
         mean = s[:3, 3] / (2.0 * s[3, 3])
         cov = s[:3, :3] / (4.0 * s[3, 3]) - np.outer(mean, mean)
         if np.linalg.eigvalsh(cov)[0] < need:

@@ -27,6 +27,7 @@ the forward run's last normal step and the hard iron it ended with, held fixed.
 from __future__ import annotations
 
 import math
+import mmap
 from typing import Protocol
 
 import numpy as np
@@ -70,6 +71,16 @@ AFTER_S = 5.0
 #: s further on where the backward run starts; its first rows (low-pass and rate memory
 #: filling) are not used.
 BURN_IN_S = 0.5
+
+
+def variance_table(n: int) -> NDArray[np.float32]:
+    """An (n, 2) zero table for the forward run's variances, on an anonymous memory map: the
+    system commits a page only when a row on it is written, so on a session without outages
+    (no row written) it costs no memory. (From the heap, numpy's empty table of an 8-hour
+    session had raised the peak memory by 8 MB with no row written.)"""
+    itemsize = np.dtype(np.float32).itemsize
+    buf = mmap.mmap(-1, max(1, 2 * n * itemsize))
+    return np.frombuffer(buf, dtype=np.float32, count=2 * n).reshape(n, 2)
 
 
 def outage_windows(t: Array, flags: NDArray[np.int64]) -> list[tuple[int, int]]:

@@ -499,7 +499,10 @@ class _EkfRunner:
         n = ps.t.shape[0]
         out = np.empty((n, arm_ekf.N_OUT))
         flags = np.zeros(n)
-        var = np.empty((n if smooth_outages else 0, 2), dtype=np.float32)
+        if smooth_outages:
+            var = outage_smoothing.variance_table(n)
+        else:
+            var = np.empty((0, 2), dtype=np.float32)
         c = np.ascontiguousarray
         arm_ekf.ekf_run(
             self.x, self.p, self.aux, c(ps.t), c(ps.acc_u), c(ps.gyr_u), c(ps.mag_u),
