@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import mmap
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,24 +44,12 @@ from threedarm_gui.core.ekf_layout import (
     Param,
     State,
 )
+from threedarm_gui.core.paired_streams import PairedStreams
 
 Array = NDArray[np.float64]
 
 #: The forward run's rows whose variances the smoothing reads.
 UNCERTAIN = STEP_COAST_U | STEP_COAST_L | STEP_REACQ_U | STEP_REACQ_L
-
-
-class PairedStreams(Protocol):
-    """Both sensors' readings on one time line (``core.pipeline.PairedStreams``): ``t``
-    (N,) s, then (N, 3) arrays in sensor axes (m/s², rad/s, µT), NaN rows where missing."""
-
-    t: Array
-    acc_u: Array
-    gyr_u: Array
-    mag_u: Array
-    acc_l: Array
-    gyr_l: Array
-    mag_l: Array
 
 
 #: s after an outage's last coasting row where the backward run's state is taken from the

@@ -44,6 +44,7 @@ from threedarm_gui.core.kinematics import (
     joint_positions,
     shoulder_elevation_deg,
 )
+from threedarm_gui.core.paired_streams import PairedStreams
 from threedarm_gui.core.row_blocks import row_blocks
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
 from threedarm_gui.core.screening import bad_samples, is_bad
@@ -160,22 +161,6 @@ class ProcessResult:
 
 
 # ------------------------------------------------------------------------ pairing
-
-
-@dataclass
-class PairedStreams:
-    """Both sensors on one time line (:func:`pair_streams`): t (N,), then (N, 3) arrays (NaN
-    rows: bad or missing upper samples, missing forearm samples); ``outlier`` (N,): a bad
-    sample was skipped at that row (upper) or since the previous row (forearm)."""
-
-    t: Array
-    acc_u: Array
-    gyr_u: Array
-    mag_u: Array
-    acc_l: Array
-    gyr_l: Array
-    mag_l: Array
-    outlier: NDArray[np.bool_]
 
 
 def upper_gap_rows(t_upper: Array, t_lower: Array, hold_s: float) -> NDArray[np.bool_]:
