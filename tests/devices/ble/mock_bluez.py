@@ -76,13 +76,33 @@ class MockBluez:
                 stdout=self.mock_log,
                 stderr=subprocess.STDOUT,
             )
-            self.bus = dbus.bus.BusConnection(self.address)
+            self.bus = self._connect()
             self._wait(lambda: self.bus.name_has_owner("org.bluez"), "mocked org.bluez")
             self.ctl = dbus.Interface(self.bus.get_object("org.bluez", "/"), "org.bluez.Mock")
             self.ctl.AddAdapter("hci0", "threedarm-test")
         except BaseException:
             self.close()
             raise
+
+    def _connect(self) -> Any:
+        """A connection to the private bus. The socket file exists from the daemon's bind,
+        a moment before it listens: a connection then is refused (a CI run hit that), so
+        retry until one is accepted."""
+        import dbus
+
+        conn: list[Any] = []
+
+        def accepted() -> bool:
+            try:
+                conn.append(dbus.bus.BusConnection(self.address))
+            except dbus.exceptions.DBusException:
+                if self.daemon.poll() is not None:
+                    raise RuntimeError("dbus-daemon exited") from None
+                return False
+            return True
+
+        self._wait(accepted, "a connection to dbus-daemon")
+        return conn[0]
 
     def _wait(self, ready: Any, what: str, timeout_s: float = 10.0) -> None:
         t_end = time.monotonic() + timeout_s
