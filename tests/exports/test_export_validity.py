@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from tests.cli_runner import threedarm
+from tests.outage_session import write_forearm_outage_session
 from threedarm_gui.core.validity import Validity
 
 ezc3d = pytest.importorskip("ezc3d", reason="ezc3d (pip install ezc3d) is needed")
@@ -25,19 +26,8 @@ OUTAGE_S = (14.0, 17.0)  # the forearm sensor sends nothing
 def gap_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """``g.csv``: 25 s of free movement without forearm samples in ``OUTAGE_S``,
     processed to ``out.csv``."""
-    from threedarm_gui.core.samples import SensorStream
-    from threedarm_gui.storage import Session, read_session, write_session
-
     d = tmp_path_factory.mktemp("gap_exports")
-    r = threedarm("simulate", "--movement", "free", "--duration", "25", "--seed", "5",
-                  "-o", "s.csv", cwd=d)  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    s = read_session(d / "s.csv")
-    lo = s.streams["lower"]
-    keep = (lo.t < OUTAGE_S[0]) | (lo.t > OUTAGE_S[1])
-    streams = dict(s.streams)
-    streams["lower"] = SensorStream(lo.t[keep], lo.acc[keep], lo.gyr[keep], lo.mag[keep])
-    write_session(d / "g.csv", Session(path=d / "g.csv", streams=streams, meta=s.meta))
+    write_forearm_outage_session(d, OUTAGE_S, duration_s=25.0, seed=5)
     r = threedarm("process", "g.csv", "-o", "out.csv", "--min-valid", "0.5", cwd=d)
     assert r.returncode == 0, r.stderr
     assert "coasting:" in r.stderr

@@ -9,26 +9,16 @@ import numpy as np
 import pandas as pd
 
 from tests.cli_runner import threedarm
+from tests.outage_session import write_forearm_outage_session
 from threedarm_gui.core import pose_layout as col
-from threedarm_gui.core.samples import SensorStream
 from threedarm_gui.core.validity import Validity
-from threedarm_gui.storage import Session, read_session, write_session
 from threedarm_gui.tracking.replay_data import process_file
 
 OUTAGE_S = (15.0, 16.0)  # the forearm sensor sends nothing
 
 
 def test_replay_shows_the_smoothed_outage_as_process_writes_it(tmp_path: Path) -> None:
-    r = threedarm("simulate", "--movement", "free", "--duration", "30", "--seed", "5",
-                  "-o", "s.csv", cwd=tmp_path)  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    s = read_session(tmp_path / "s.csv")
-    lo = s.streams["lower"]
-    keep = (lo.t < OUTAGE_S[0]) | (lo.t > OUTAGE_S[1])
-    streams = dict(s.streams)
-    streams["lower"] = SensorStream(lo.t[keep], lo.acc[keep], lo.gyr[keep], lo.mag[keep])
-    path = tmp_path / "g.csv"
-    write_session(path, Session(path=path, streams=streams, meta=s.meta))
+    path = write_forearm_outage_session(tmp_path, OUTAGE_S, duration_s=30.0, seed=5)
     r = threedarm("process", "g.csv", "-o", "out.csv", "--min-valid", "0.5", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     written = pd.read_csv(tmp_path / "out.csv", comment="#")
