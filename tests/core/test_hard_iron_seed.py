@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -45,10 +46,7 @@ def test_the_first_fit_finds_each_sensors_hard_iron(session) -> None:
     cal = aligned_config(session.streams).calibration
     assert cal is not None
     for ch in ArmSimulator(CFG).channels:
-        h = first_hard_iron(
-            session.streams[ch.name], getattr(cal, f"mag_norm_{ch.name}_uT"),
-            tau_s=PARAMS.hard_iron_tau_s, min_spread=PARAMS.hard_iron_min_spread,
-        )  # fmt: skip
+        h = first_hard_iron(session.streams[ch.name], cal, ch.name, PARAMS)
         assert h is not None
         assert np.abs(h - ch.constants.hard_iron).max() < 0.2, (ch.name, h)
 
@@ -58,10 +56,12 @@ def test_no_fit_without_spread_or_with_a_wrong_field_norm(session) -> None:
     assert cal is not None
     upper = session.streams["upper"]
     norm = cal.mag_norm_upper_uT
-    kw = {"tau_s": PARAMS.hard_iron_tau_s, "min_spread": PARAMS.hard_iron_min_spread}
-    assert first_hard_iron(upper.until(upper.t[0] + 9.0), norm, **kw) is None  # still pose
-    assert first_hard_iron(upper, 3.0 * norm, **kw) is None  # radius far from |B|
-    assert first_hard_iron(upper, float("nan"), **kw) is None
+    still = upper.until(upper.t[0] + 9.0)
+    assert first_hard_iron(still, cal, "upper", PARAMS) is None
+    far = dataclasses.replace(cal, mag_norm_upper_uT=3.0 * norm)  # radius far from |B|
+    assert first_hard_iron(upper, far, "upper", PARAMS) is None
+    unknown = dataclasses.replace(cal, mag_norm_upper_uT=float("nan"))
+    assert first_hard_iron(upper, unknown, "upper", PARAMS) is None
 
 
 def test_the_file_path_seeds_the_calibration_and_the_sidecar_keeps_it(session) -> None:

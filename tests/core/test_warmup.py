@@ -23,7 +23,8 @@ print(json.dumps({"before": before, "after": after, "seconds": seconds}))
 """
 KERNELS = (
     *(f"threedarm_gui.core.arm_ekf.{k}" for k in
-      ("ekf_step", "ekf_run", "rederive_magnetic_references")),
+      ("ekf_step", "ekf_run", "rederive_magnetic_references",
+       "first_hard_iron_solution")),
     "threedarm_gui.core.screening._bad_rows",
     "threedarm_gui.core.quaternion_rows.multiply_rows",
     "threedarm_gui.core.quaternion_rows.rotate_rows",

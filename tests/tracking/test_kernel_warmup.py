@@ -19,7 +19,7 @@ from threedarm_gui.core import arm_ekf
 from threedarm_gui.core.warmup import compile_tracking_kernels
 compile_tracking_kernels()
 out = {}
-for name in ("ekf_step", "ekf_run", "rederive_magnetic_references"):
+for name in ("ekf_step", "ekf_run", "rederive_magnetic_references", "first_hard_iron_solution"):
     st = getattr(arm_ekf, name).stats
     out[name] = [sum(st.cache_hits.values()), sum(st.cache_misses.values())]
 print(json.dumps(out))

@@ -95,6 +95,7 @@ __all__ = [
     "calibration_vector",
     "ekf_run",
     "ekf_step",
+    "first_hard_iron_solution",
     "rederive_magnetic_references",
 ]
 
@@ -508,6 +509,30 @@ def _hard_iron_solve(aux: Array, calib: Array, params: Array) -> None:
         _store3(aux, Aux.HARD_IRON + 3 * kk, (sol[0], sol[1], sol[2]))
         aux[Aux.HI_VALID + kk] = 1.0
         _rederive_references(aux, calib, kk)
+
+
+@jit
+def first_hard_iron_solution(
+    t: Array, mag: Array, calib: Array, params: Array, k: int, solve_every: int
+) -> Array:
+    """The tracker's own sphere fit (:func:`_hard_iron_accumulate`, :func:`_hard_iron_solve`)
+    over sensor ``k``'s valid field readings ``mag`` (n, 3) µT at times ``t`` (n,) s, solved
+    every ``solve_every`` readings: its first solution (3,) µT in sensor axes, or NaN where it
+    has none (``core.hard_iron_seed``)."""
+    aux = np.zeros(N_AUX_TOTAL)
+    count = 0
+    for i in range(1, t.shape[0]):
+        dt = t[i] - t[i - 1]
+        if dt <= 0.0:
+            continue
+        _hard_iron_accumulate(aux, params, dt, (mag[i, 0], mag[i, 1], mag[i, 2]), k)
+        count += 1
+        if count % solve_every == 0:
+            _hard_iron_solve(aux, calib, params)
+            if aux[Aux.HI_VALID + k] > 0.5:
+                o = Aux.HARD_IRON + 3 * k
+                return aux[o : o + 3].copy()
+    return np.full(3, np.nan)
 
 
 @_inline

@@ -18,22 +18,23 @@ the seed is a sphere fitted to a field that is not one, and trusting it fully fr
 cost accuracy there (held-out simulated sessions, dipole condition: aligned wrist 0.66 →
 0.75 cm; with the seed used as it is now 0.67 cm).
 
-The fit is the tracker's own (``|m|² = 2 m·h + c``, linear in ``h`` and ``c``, the normal
-equations decaying with ``hard_iron_tau_s``), solved every ``SOLVE_EVERY`` valid samples
-until the first solution that passes the tracker's own tests (field spread about its mean
-at least ``hard_iron_min_spread`` × |B| on every axis; sphere radius within 50 % of the
-still pose's |B|), within the first ``WINDOW_S``.
+The fit is the tracker's own compiled one (``|m|² = 2 m·h + c``, linear in ``h`` and ``c``,
+the normal equations decaying with ``hard_iron_tau_s``), solved every ``SOLVE_EVERY`` valid
+samples until its first solution that passes its own tests (field spread about its mean at
+least ``hard_iron_min_spread`` × |B| on every axis; sphere radius near the still pose's
+|B|), within the first ``WINDOW_S``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core import arm_ekf
+from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
 from threedarm_gui.core.screening import bad_samples
@@ -44,56 +45,36 @@ Array = NDArray[np.float64]
 WINDOW_S = 300.0
 #: Valid samples between two solves (the tracker solves every 50 steps).
 SOLVE_EVERY = 50
-#: Largest relative difference between the sphere's radius and the still pose's |B|.
-RADIUS_TOL = 0.5
 
 
 def first_hard_iron(
     stream: SensorStream,
-    field_norm_uT: float,
-    *,
-    tau_s: float,
-    min_spread: float,
+    calibration: BodyCalibration,
+    sensor: str,
+    params: ArmEkfParams,
     window_s: float = WINDOW_S,
 ) -> Array | None:
-    """The first valid sphere-fit solution (3,) µT in sensor axes over ``stream``'s first
-    ``window_s``, or None: ``field_norm_uT`` is the still pose's raw field norm (the sphere's
-    expected radius), ``tau_s`` the fit's memory, ``min_spread`` the field spread needed on
-    every axis as a fraction of it (the tracker's ``hard_iron_*`` parameters)."""
-    if not (math.isfinite(field_norm_uT) and field_norm_uT > 0.0) or len(stream) == 0:
+    """The first solution (3,) µT in sensor axes of the tracker's own sphere fit
+    (:func:`~threedarm_gui.core.arm_ekf.first_hard_iron_solution`, with ``params``' memory
+    and spread test and the still pose's field norm of ``calibration``) over ``sensor``'s
+    valid samples in ``stream``'s first ``window_s``, or None."""
+    if len(stream) == 0:
         return None
     n = int(np.searchsorted(stream.t, stream.t[0] + window_s))
-    t, m = stream.t[:n], stream.mag[:n]
-    ok = ~bad_samples(stream.acc[:n], stream.gyr[:n], m)
-    t, m = t[ok], m[ok]
-    if len(t) < SOLVE_EVERY:
-        return None
-    # Decay exp(-(t_now - t_i)/tau): weights exp((t_i - t0)/tau); the solution and the
-    # spread test are unchanged by the common factor exp(-(t_now - t0)/tau). Summed block
-    # by block (no (N, 4, 4) table).
-    w = np.exp((t - t[0]) / tau_s)
-    need = (min_spread * field_norm_uT) ** 2
-    s = np.zeros((4, 4))
-    g = np.zeros(4)
-    for j in range(0, len(t) - SOLVE_EVERY + 1, SOLVE_EVERY):
-        mb, wb = m[j : j + SOLVE_EVERY], w[j : j + SOLVE_EVERY]
-        phi = np.column_stack([2.0 * mb, np.ones(len(mb))])  # (SOLVE_EVERY, 4)
-        s += phi.T @ (wb[:, None] * phi)
-        g += phi.T @ (wb * np.einsum("ij,ij->i", mb, mb))
-        mean = s[:3, 3] / (2.0 * s[3, 3])
-        cov = s[:3, :3] / (4.0 * s[3, 3]) - np.outer(mean, mean)
-        if np.linalg.eigvalsh(cov)[0] < need:
-            continue
-        sol = np.linalg.solve(s, g)
-        radius2 = sol[3] + float(sol[:3] @ sol[:3])
-        if radius2 <= 0.0 or abs(math.sqrt(radius2) / field_norm_uT - 1.0) > RADIUS_TOL:
-            continue
-        return np.asarray(sol[:3], dtype=np.float64)
-    return None
+    ok = ~bad_samples(stream.acc[:n], stream.gyr[:n], stream.mag[:n])
+    t, m = stream.t[:n][ok], stream.mag[:n][ok]
+    calib = arm_ekf.calibration_vector(calibration)
+    k = (UPPER, LOWER).index(sensor)
+    # The rate sets only the low-pass coefficients, which the fit does not read.
+    h = arm_ekf.first_hard_iron_solution(
+        np.ascontiguousarray(t), np.ascontiguousarray(m), calib, params.vector(100.0), k,
+        SOLVE_EVERY,
+    )  # fmt: skip
+    return None if not np.all(np.isfinite(h)) else np.asarray(h, dtype=np.float64)
 
 
 def seeded_calibration(
-    calibration: BodyCalibration, streams: dict[str, SensorStream], params: Any
+    calibration: BodyCalibration, streams: dict[str, SensorStream], params: ArmEkfParams
 ) -> BodyCalibration:
     """``calibration`` with each sensor's :func:`first_hard_iron` where one is found (and the
     calibration has the still-pose references the tracker re-derives from it); ``params``:
@@ -104,12 +85,7 @@ def seeded_calibration(
     for sensor in (UPPER, LOWER):
         if sensor not in streams or calibration.hard_iron(sensor) is not None:
             continue
-        h = first_hard_iron(
-            streams[sensor],
-            float(getattr(calibration, f"mag_norm_{sensor}_uT")),
-            tau_s=params.hard_iron_tau_s,
-            min_spread=params.hard_iron_min_spread,
-        )
+        h = first_hard_iron(streams[sensor], calibration, sensor, params)
         if h is not None:
             found[f"hard_iron_{sensor}_uT"] = h
     return dataclasses.replace(calibration, **found) if found else calibration

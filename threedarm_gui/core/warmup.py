@@ -15,7 +15,9 @@ import time
 
 import numpy as np
 
+from threedarm_gui.core import arm_ekf
 from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.pipeline import ArmTracker, TrackerConfig, process_session
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
@@ -52,6 +54,11 @@ def compile_tracking_kernels() -> float:
         k: SensorStream.from_samples([s for s in samples if s.sensor == k]) for k in (UPPER, LOWER)
     }
     process_session(streams, TrackerConfig(calibration=calib))
+    # A file's hard-iron seed (core.hard_iron_seed) runs the kernel's sphere fit alone.
+    arm_ekf.first_hard_iron_solution(
+        np.zeros(2), np.zeros((2, 3)), arm_ekf.calibration_vector(calib),
+        ArmEkfParams().vector(_RATE_HZ), 0, 50,
+    )  # fmt: skip
     # A long session's kinematics go through the compiled quaternion loops (short ones not).
     many = np.tile(qt.IDENTITY, (qt.ROWS_COMPILED, 1))
     qt.rotate(qt.multiply(many, many), [0.0, 0.0, -1.0])
