@@ -51,12 +51,10 @@ Array = NDArray[np.float64]
 #: The forward run's rows whose variances the smoothing reads.
 UNCERTAIN = STEP_COAST_U | STEP_COAST_L | STEP_REACQ_U | STEP_REACQ_L
 
-
-#: s after an outage's last coasting row where the backward run's state is taken from the
-#: forward run: past the longest the forward run marks a segment settling (``settle_max_s``).
-AFTER_S = 5.0
-#: s further on where the backward run starts; its first rows (low-pass and rate memory
-#: filling) are not used.
+#: The backward run's state is taken from the forward run's as long after an outage's last
+#: coasting row as the forward run marks a segment settling at most (``settle_max_s``); the
+#: run starts this many s further on, and its first rows (low-pass and rate memory filling)
+#: are not used.
 BURN_IN_S = 0.5
 
 
@@ -70,9 +68,9 @@ def variance_table(n: int) -> NDArray[np.float32]:
     return np.frombuffer(buf, dtype=np.float32, count=2 * n).reshape(n, 2)
 
 
-def outage_windows(t: Array, flags: NDArray[np.int64]) -> list[tuple[int, int]]:
+def outage_windows(t: Array, flags: NDArray[np.int64], after_s: float) -> list[tuple[int, int]]:
     """Row ranges ``(first, last)`` (inclusive) of the backward runs: from each outage's
-    first coasting row to ``AFTER_S + BURN_IN_S`` after its last, outages whose ranges meet
+    first coasting row to ``after_s + BURN_IN_S`` after its last, outages whose ranges meet
     merged; none where the range would start inside an outage (the session ends there)."""
     coast = (flags & (STEP_COAST_U | STEP_COAST_L)) != 0
     edges = np.diff(np.concatenate(([0], coast.astype(np.int8), [0])))
@@ -82,7 +80,7 @@ def outage_windows(t: Array, flags: NDArray[np.int64]) -> list[tuple[int, int]]:
     for a, b in zip(starts, ends, strict=True):
         if a == 0:
             continue  # no sample of both sensors yet: nothing to smooth from
-        last = min(n - 1, int(np.searchsorted(t, t[b - 1] + AFTER_S + BURN_IN_S)))
+        last = min(n - 1, int(np.searchsorted(t, t[b - 1] + after_s + BURN_IN_S)))
         if out and a <= out[-1][1]:
             out[-1] = (out[-1][0], max(out[-1][1], last))
         else:
@@ -168,7 +166,7 @@ def smooth_outages(
     where a segment coasted or re-acquired only), ``flags`` its
     ``STEP_*`` flags, ``calib`` / ``params`` its kernel vectors, ``aux_end`` its auxiliary
     state after the last row. Returns the number of backward runs."""
-    windows = outage_windows(ps.t, flags)
+    windows = outage_windows(ps.t, flags, float(params[Param.SETTLE_MAX_S]))
     if not windows:
         return 0
     vectors = backward_kernel_vectors(calib, params, aux_end)

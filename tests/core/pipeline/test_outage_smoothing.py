@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from threedarm_gui.core import ekf_layout as lay
+from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.outage_smoothing import (
-    AFTER_S,
     BURN_IN_S,
     backward_kernel_vectors,
     backward_run,
@@ -48,12 +48,13 @@ def test_windows_run_from_each_outage_to_seconds_after_it_and_merge() -> None:
     flags[(t >= 8.0) & (t < 8.5)] = lay.STEP_COAST_U  # within the first's window: merged
     flags[(t >= 20.0) & (t < 20.2)] = lay.STEP_COAST_U
     flags[t >= 39.0] = lay.STEP_COAST_L  # the session ends in it: nothing to run back from
-    w = outage_windows(t, flags)
+    after_s = ArmEkfParams().settle_max_s
+    w = outage_windows(t, flags, after_s)
     assert len(w) == 2
     (a0, b0), (a1, b1) = w
     assert t[a0] == pytest.approx(5.0) and t[a1] == pytest.approx(20.0)
-    assert t[b0] == pytest.approx(8.49 + AFTER_S + BURN_IN_S, abs=0.011)
-    assert t[b1] == pytest.approx(20.19 + AFTER_S + BURN_IN_S, abs=0.011)
+    assert t[b0] == pytest.approx(8.49 + after_s + BURN_IN_S, abs=0.011)
+    assert t[b1] == pytest.approx(20.19 + after_s + BURN_IN_S, abs=0.011)
 
 
 def test_the_ekf_run_backwards_tracks_as_well_as_forwards(session) -> None:
