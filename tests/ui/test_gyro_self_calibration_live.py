@@ -12,6 +12,7 @@ import numpy as np
 
 from tests.fake_live_session import FakeLive, FakeSession, run_on_datasheet_sensors
 from tests.live_samples import live_samples
+from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
 from threedarm_gui.core.gyro_self_calibration import (
     MODEL_ERROR,
     GyroSelfCalibrator,
@@ -134,3 +135,42 @@ def test_the_app_finds_the_gyro_errors_of_simulated_datasheet_sensors(
     assert any(n.startswith("Gyro scale errors found") for n in window.notices), window.notices
     assert window.calibration_quality["gyro_self_calibration"]["upper"]["applied"]
     assert not window.errors, window.errors
+
+
+def test_near_a_magnet_the_upper_gyro_is_fitted_against_gravity_after_the_accelerometers(
+    qtbot: Any,
+) -> None:
+    # Datasheet errors and a dipole: the field is not uniform, so the upper sensor's gyro is
+    # fitted against gravity, on readings corrected by the accelerometers' own live fit. The
+    # lower sensor's field fit keeps trying over the whole span (5 minutes) and is refused.
+    cfg = SimConfig(
+        movement=MovementSpec(kind="free"), seed=109, duration_s=STILL_S + 305.0,
+        realism=Realism(("imu", "dipole")),
+    )  # fmt: skip
+    res = simulate(cfg)
+    samples = live_samples(res.streams)
+    cal0 = align_from_still_pose(
+        res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
+    )
+    t_still_end = samples[0].t + STILL_S
+    corrected, _ = accel_corrected_streams(res.streams, set())
+    file_cal, file_report = self_calibrate_gyros(cal0, corrected, t_still_end, STILL_S)
+    assert (
+        file_report.fits["upper"].reference == "gravity" and file_cal.gyro_matrix_upper is not None
+    )
+    session = FakeSession()
+    live = LiveElbowRefinement(session, poll_ms=10)
+    session.send([s for s in samples if s.t < t_still_end])
+    live.start(cal0)
+    got: list[tuple[dict[str, Any], dict[str, Any]]] = []
+    live.gyro_calibrated.connect(lambda m, r: got.append((m, r)))
+    session.send([s for s in samples if s.t >= t_still_end])
+    qtbot.waitUntil(lambda: bool(got), timeout=120000)
+    matrices, report = got[0]
+    assert set(matrices) == {"gyro_matrix_upper"}, report
+    assert report["upper"]["reference"] == "gravity" and report["upper"]["applied"]
+    assert not report["lower"]["applied"] and report["lower"]["reference"] == "field"
+    diff = np.abs(matrices["gyro_matrix_upper"] - file_cal.gyro_matrix_upper).max()
+    print("live against file, largest entry:", diff)
+    assert diff < 0.004, diff
+    live.close()

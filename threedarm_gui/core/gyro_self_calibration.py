@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.gyro_gravity_fit import fit_from_gravity
 from threedarm_gui.core.live_fit_buffer import LiveFitBuffer, LiveSelfCalibration
 from threedarm_gui.core.samples import SensorStream
 
@@ -97,6 +98,15 @@ class GyroScaleFit:
     noise_ut: float = float("nan")
     applied: bool = False
     reason: str = ""
+    #: What the rotation was measured against: ``"field"`` (the magnetometer) or
+    #: ``"gravity"`` (:mod:`~threedarm_gui.core.gyro_gravity_fit`, where the field was not
+    #: uniform); for ``"gravity"`` also the fixed point in sensor axes (m) and why the
+    #: field was not used.
+    reference: str = "field"
+    point_m: Array | None = None
+    field_reason: str = ""
+    residual_rms_m_s2: float = float("nan")
+    noise_rms_m_s2: float = float("nan")
 
     @property
     def max_deviation(self) -> float:
@@ -111,7 +121,15 @@ class GyroScaleFit:
             "chi2": _finite(self.chi2),
             "field_norm_std_uT": _finite(self.field_norm_std_ut),
             "still_noise_uT": _finite(self.noise_ut),
+            "reference": self.reference,
         }
+        if self.point_m is not None:
+            d["point_m"] = [float(v) for v in self.point_m]
+        if self.field_reason:
+            d["field_reason"] = self.field_reason
+        if self.reference == "gravity":
+            d["residual_rms_m_s2"] = _finite(self.residual_rms_m_s2)
+            d["noise_rms_m_s2"] = _finite(self.noise_rms_m_s2)
         if self.applied:
             d["matrix"] = [[float(v) for v in row] for row in self.matrix]
             d["matrix_std"] = [[_finite(v) for v in row] for row in self.std]
@@ -232,10 +250,14 @@ def fit_gyro_matrix(
     t_still_end: float,
     still_s: float,
     limits: GyroScaleLimits | None = None,
+    about_fixed_point: bool = False,
 ) -> GyroScaleFit:
     """Fit ``M`` of one sensor from its samples in the first ``FIT_S`` s after
     ``t_still_end`` (s); the still pose (the ``still_s`` s before it) gives the
-    magnetometer's noise. ``bias_rad_s`` (3,): the still pose's gyro offset."""
+    magnetometer's noise. ``bias_rad_s`` (3,): the still pose's gyro offset.
+    ``about_fixed_point``: the sensor's segment turns about a point fixed in the room (the
+    upper arm about the shoulder); where the field is not uniform, its rotation is then
+    measured against gravity instead (:mod:`~threedarm_gui.core.gyro_gravity_fit`)."""
     lim = limits or GyroScaleLimits()
     fit = GyroScaleFit()
     bias = np.asarray(bias_rad_s, dtype=np.float64)
@@ -276,7 +298,45 @@ def fit_gyro_matrix(
             f"field not uniform where the sensor moved: its norm spreads by "
             f"{fit.field_norm_std_ut:.2f} µT, noise alone gives {noise_spread:.2f} µT"
         )
-    elif not (fit.max_deviation <= lim.max_deviation and math.isfinite(fit.chi2)):
+    else:
+        _judge(fit, lim)
+    if not fit.applied and about_fixed_point and fit.reason.startswith("field not uniform"):
+        return _fit_against_gravity(stream, bias, t_still_end, rest, fit, lim)
+    return fit
+
+
+def _fit_against_gravity(
+    stream: SensorStream, bias: Array, t_still_end: float, rest: NDArray[np.bool_],
+    field_fit: GyroScaleFit, lim: GyroScaleLimits,
+) -> GyroScaleFit:  # fmt: skip
+    """The gravity fit of a sensor that turns about a fixed point, with the field fit's
+    checks (significance, plausibility): used where the field was not uniform."""
+    t = np.asarray(stream.t)[rest]
+    span = (float(t[0]), float(t[-1]) + 1e-9) if len(t) else (t_still_end, t_still_end)
+    g = fit_from_gravity(
+        stream, bias, span, t_still_end, t_still_end + FIT_S,
+        window_s=lim.window_s, min_rate_rad_s=lim.min_rate_rad_s,
+        min_windows=lim.min_windows, blocks=lim.blocks, iterations=lim.iterations,
+    )  # fmt: skip
+    fit = GyroScaleFit(
+        matrix=g.matrix, std=g.std, windows=g.windows,
+        field_norm_std_ut=field_fit.field_norm_std_ut, noise_ut=field_fit.noise_ut,
+        reference="gravity", point_m=g.point_m, field_reason=field_fit.reason,
+        residual_rms_m_s2=g.residual_rms_m_s2, noise_rms_m_s2=g.noise_rms_m_s2,
+    )  # fmt: skip
+    z = (g.matrix - np.eye(3)) / np.hypot(g.std, MODEL_ERROR)
+    fit.chi2 = float(np.sum(z**2))
+    if g.reason:
+        fit.reason = g.reason
+    else:
+        _judge(fit, lim)
+    return fit
+
+
+def _judge(fit: GyroScaleFit, lim: GyroScaleLimits) -> None:
+    """Set ``fit.applied``, or ``fit.reason``: the correction must be plausible and
+    significant."""
+    if not (fit.max_deviation <= lim.max_deviation and math.isfinite(fit.chi2)):
         fit.reason = (
             f"implausible correction: {100 * fit.max_deviation:.1f} % "
             f"(a gyro's scale and cross-axis errors are a few %)"
@@ -285,7 +345,6 @@ def fit_gyro_matrix(
         fit.reason = f"no significant scale error (χ² {fit.chi2:.1f} < {lim.min_chi2:.1f})"
     else:
         fit.applied = True
-    return fit
 
 
 def _needs_fit(calibration: BodyCalibration, sensor: str, imu_calibrated: Collection[str]) -> bool:
@@ -316,7 +375,9 @@ def self_calibrate_gyros(
             report.fits[sensor] = GyroScaleFit(reason="the sensor has an IMU calibration")
             continue
         bias = getattr(calibration, f"gyro_bias_{sensor}_rad_s")
-        fit = fit_gyro_matrix(streams[sensor], bias, t_still_end, still_s, limits)
+        fit = fit_gyro_matrix(
+            streams[sensor], bias, t_still_end, still_s, limits, about_fixed_point=sensor == "upper"
+        )
         report.fits[sensor] = fit
         if fit.applied:
             changes[f"gyro_matrix_{sensor}"] = fit.matrix
@@ -353,7 +414,12 @@ class GyroSelfCalibrator(LiveSelfCalibration):
     they give the magnetometer's noise). Every ``retry_every_s`` of upper-sensor time it fits
     each sensor not yet decided; a sensor is decided when its matrix is applied, or when
     its samples cover ``FIT_S`` after the pre-roll (the fit's window in a file too) — then
-    :attr:`done`, :attr:`matrices` the applied ``gyro_matrix_*`` fields, :attr:`report`."""
+    :attr:`done`, :attr:`matrices` the applied ``gyro_matrix_*`` fields, :attr:`report`.
+
+    The upper sensor's fit against gravity (where the field is not uniform) needs corrected
+    accelerometer readings, as in a file: until :meth:`set_accel_correction` says what the
+    accelerometer self-calibration found (nothing is a finding too), the upper sensor waits
+    for it instead of being fitted against gravity, and its last try comes after it."""
 
     def __init__(
         self,
@@ -377,19 +443,51 @@ class GyroSelfCalibrator(LiveSelfCalibration):
         self.matrices: dict[str, Array] = {}
         self._open = {s for s in SENSORS if _needs_fit(calibration, s, imu_calibrated)}
         self.done = not self._open
+        # Sensor → (A, b) of the accelerometer's correction; None: not known yet.
+        self._accel: dict[str, tuple[Array, Array]] | None = None
+        if all(calibration.accel_corrected(s) for s in SENSORS):
+            self._accel = {
+                s: (calibration.accel_matrix(s), calibration.accel_bias(s)) for s in SENSORS
+            }
+        self._waiting = False
+
+    def push(self, sample: Any) -> None:
+        if self._waiting:
+            return  # the span is covered; the upper sensor waits for the accelerometers
+        super().push(sample)
+
+    def set_accel_correction(self, fits: dict[str, Any]) -> None:
+        """The accelerometer self-calibration's applied fits (sensor → ``AccelFit``; empty:
+        none needed). The buffered readings are corrected with them for the gravity fit."""
+        known = dict(self._accel or {})
+        for name, fit in fits.items():
+            known[name] = (np.asarray(fit.matrix), np.asarray(fit.bias_m_s2))
+        self._accel = known
+        if self._waiting:
+            self._waiting = False
+            self._attempt(final=True)
 
     def _attempt(self, final: bool) -> None:
         assert self._buf.t0 is not None
         t_still_end = self._buf.t0 + self.preroll_s
         for name, stream in self._buf.streams(sorted(self._open)).items():
             bias = getattr(self.calibration, f"gyro_bias_{name}_rad_s")
+            gravity = name == "upper" and self._accel is not None
+            if gravity and self._accel is not None and name in self._accel:
+                a, b = self._accel[name]
+                stream = SensorStream(stream.t, (np.asarray(stream.acc) - b) @ a.T,
+                                      stream.gyr, stream.mag)  # fmt: skip
             # The pre-roll is the rest: the fit's noise window is the settled half of a
             # still pose twice as long.
-            fit = fit_gyro_matrix(stream, bias, t_still_end, 2 * self.preroll_s, self.limits)
+            fit = fit_gyro_matrix(stream, bias, t_still_end, 2 * self.preroll_s, self.limits,
+                                  about_fixed_point=gravity)  # fmt: skip
             self.report.fits[name] = fit
             if fit.applied:
                 self.matrices[f"gyro_matrix_{name}"] = fit.matrix
-            if fit.applied or final:
+            waits = name == "upper" and not gravity and fit.reason.startswith("field not")
+            if final and waits:
+                self._waiting = True  # its last try comes with the accelerometers' finding
+            elif fit.applied or final:
                 self._open.discard(name)
                 self._buf.rows[name] = []
         self.done = not self._open

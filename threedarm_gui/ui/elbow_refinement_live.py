@@ -140,6 +140,8 @@ class LiveElbowRefinement(QObject):
             calibration, preroll_s=self._preroll_s, imu_calibrated=imu_calibrated
         )
         self._accel = None if accel.done else accel
+        if accel.done:  # nothing to find: the gyro's fit against gravity need not wait
+            gyro.set_accel_correction({})
         self._pending = list(self._recent)
         self.status = None
         self._timer.start()
@@ -199,6 +201,9 @@ class LiveElbowRefinement(QObject):
         status = refiner.push_many(batch) if refiner is not None else None
         gyro_done = gyro.push_many(batch) if gyro is not None else False
         accel_done = accel.push_many(batch) if accel is not None else False
+        if accel_done and accel is not None and gyro is not None and not gyro_done:
+            gyro.set_accel_correction(accel.fits)  # the upper gyro's fit against gravity
+            gyro_done = gyro.done
         self.busy_s_max = max(self.busy_s_max, time.perf_counter() - t0)
         return status, gyro_done, accel_done
 
