@@ -137,14 +137,14 @@ def test_the_app_finds_the_gyro_errors_of_simulated_datasheet_sensors(
     assert not window.errors, window.errors
 
 
-def test_near_a_magnet_the_upper_gyro_is_fitted_against_gravity_after_the_accelerometers(
+def test_near_a_magnet_the_gyros_are_fitted_against_gravity_and_the_elbow_after_the_accelerometers(
     qtbot: Any,
 ) -> None:
-    # Datasheet errors and a dipole: the field is not uniform, so the upper sensor's gyro is
-    # fitted against gravity, on readings corrected by the accelerometers' own live fit. The
-    # lower sensor's field fit keeps trying over the whole span (5 minutes) and is refused.
+    # Datasheet errors and a dipole: the field is not uniform, so the upper gyro is fitted
+    # against gravity and the forearm's against the upper one through the elbow, on readings
+    # corrected by the accelerometers' own live fit (which comes a minute in).
     cfg = SimConfig(
-        movement=MovementSpec(kind="free"), seed=109, duration_s=STILL_S + 305.0,
+        movement=MovementSpec(kind="free"), seed=109, duration_s=STILL_S + 100.0,
         realism=Realism(("imu", "dipole")),
     )  # fmt: skip
     res = simulate(cfg)
@@ -155,22 +155,19 @@ def test_near_a_magnet_the_upper_gyro_is_fitted_against_gravity_after_the_accele
     t_still_end = samples[0].t + STILL_S
     corrected, _ = accel_corrected_streams(res.streams, set())
     file_cal, file_report = self_calibrate_gyros(cal0, corrected, t_still_end, STILL_S)
-    assert (
-        file_report.fits["upper"].reference == "gravity" and file_cal.gyro_matrix_upper is not None
-    )
+    assert file_report.fits["upper"].reference == "gravity"
+    assert file_report.fits["lower"].reference == "elbow"
     session = FakeSession()
     live = LiveElbowRefinement(session, poll_ms=10)
     session.send([s for s in samples if s.t < t_still_end])
     live.start(cal0)
-    got: list[tuple[dict[str, Any], dict[str, Any]]] = []
-    live.gyro_calibrated.connect(lambda m, r: got.append((m, r)))
-    session.send([s for s in samples if s.t >= t_still_end])
-    qtbot.waitUntil(lambda: bool(got), timeout=120000)
-    matrices, report = got[0]
-    assert set(matrices) == {"gyro_matrix_upper"}, report
-    assert report["upper"]["reference"] == "gravity" and report["upper"]["applied"]
-    assert not report["lower"]["applied"] and report["lower"]["reference"] == "field"
-    diff = np.abs(matrices["gyro_matrix_upper"] - file_cal.gyro_matrix_upper).max()
-    print("live against file, largest entry:", diff)
-    assert diff < 0.004, diff
+    with qtbot.waitSignal(live.gyro_calibrated, timeout=120000) as blocker:
+        session.send([s for s in samples if s.t >= t_still_end])
+    matrices, report = blocker.args
+    assert set(matrices) == {"gyro_matrix_upper", "gyro_matrix_lower"}, report
+    for name, reference in (("upper", "gravity"), ("lower", "elbow")):
+        assert report[name]["reference"] == reference and report[name]["applied"]
+        diff = np.abs(matrices[f"gyro_matrix_{name}"] - file_cal.gyro_matrix(name)).max()
+        print(f"{name}: live against file, largest entry {diff:.5f}")
+        assert diff < 0.004, (name, diff)
     live.close()

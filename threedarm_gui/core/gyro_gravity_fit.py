@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core.block_jackknife import block_jackknife_std
 from threedarm_gui.core.samples import SensorStream
 from threedarm_gui.core.swing_calibration.signals import smooth_and_derivative
 
@@ -87,29 +88,39 @@ def gravity_windows(
         return None
     finite = np.all(np.isfinite(w), axis=1) & np.all(np.isfinite(f), axis=1)
     w0 = np.where(finite[:, None], w, 0.0)
-    # ω̇ on each run of regular samples (a gap or a bad sample ends a run).
-    wd = np.zeros_like(w)
-    brk = np.flatnonzero((dt >= 1.5 * nominal) | ~finite[1:] | ~finite[:-1]) + 1
-    for lo, hi in zip(np.r_[0, brk], np.r_[brk, len(t)], strict=True):
-        if hi - lo >= 7:
-            wd[lo:hi] = smooth_and_derivative(w0[lo:hi], nominal, RATE_SMOOTH_S)[1]
+    wd, near_break = rate_derivative(w, t, finite, nominal)
     n = max(2, round(window_s / nominal))
     starts = np.arange(0, len(t) - n, n)
     if starts.size == 0:
         return None
     idx = starts[:, None] + np.arange(n + 1)[None, :]
     h = dt[idx[:, :-1]]
-    # No gap, no bad sample, and a smoothing half-window from either (ω̇ there is an edge's).
-    edge = math.ceil(RATE_SMOOTH_S / nominal / 2)
-    near_break = np.zeros(len(t), dtype=bool)
-    for b in np.r_[0, brk, len(t)]:
-        near_break[max(0, b - edge) : b + edge] = True
     ok = np.all(finite[idx] & ~near_break[idx], axis=1) & np.all(h < 1.5 * nominal, axis=1)
     ok &= np.linalg.norm(w0, axis=1)[idx].mean(axis=1) >= min_rate_rad_s
     idx, h = idx[ok], h[ok]
     if idx.shape[0] == 0:
         return None
     return GravityWindows(w[idx], wd[idx], f[idx], h)
+
+
+def rate_derivative(
+    w: Array, t: Array, finite: NDArray[np.bool_], nominal: float
+) -> tuple[Array, NDArray[np.bool_]]:
+    """``ω̇`` (N, 3) of rates ``w`` (N, 3) at times ``t`` (s) on each run of regular finite
+    samples (a gap of 1.5 ``nominal`` intervals or a bad sample ends a run), and which
+    samples lie within half a smoothing window of a run's end (their ``ω̇`` is an edge's)."""
+    dt = np.diff(t)
+    w0 = np.where(finite[:, None], w, 0.0)
+    wd = np.zeros_like(w0)
+    brk = np.flatnonzero((dt >= 1.5 * nominal) | ~finite[1:] | ~finite[:-1]) + 1
+    for lo, hi in zip(np.r_[0, brk], np.r_[brk, len(t)], strict=True):
+        if hi - lo >= 7:
+            wd[lo:hi] = smooth_and_derivative(w0[lo:hi], nominal, RATE_SMOOTH_S)[1]
+    edge = math.ceil(RATE_SMOOTH_S / nominal / 2)
+    near_break = np.zeros(len(t), dtype=bool)
+    for b in np.r_[0, brk, len(t)]:
+        near_break[max(0, b - edge) : b + edge] = True
+    return wd, near_break
 
 
 def _cross_o(v: Array, o: Array) -> Array:
@@ -137,19 +148,23 @@ def initial_parameters(point_m: Array) -> Array:
     )
 
 
+def jacobian(win: GravityWindows, x: Array, r: Array) -> Array:
+    """∂ residuals / ∂ x (R, 15) by forward differences at ``x`` (``r`` its residuals)."""
+    jac = np.empty((r.size, N_PARAMS))
+    for k in range(N_PARAMS):
+        xp = x.copy()
+        xp[k] += 1e-6
+        jac[:, k] = (residuals(win, xp).reshape(-1) - r) / 1e-6
+    return jac
+
+
 def solve(win: GravityWindows, x0: Array, iterations: int) -> Array:
-    """Gauss-Newton from ``x0`` (15,); the Jacobian by forward differences (the model is
-    bilinear in ``M`` and ``o`` apart from ``Γ``'s square, so a few steps settle it)."""
+    """Gauss-Newton from ``x0`` (15,) (the model is bilinear in ``M`` and ``o`` apart from
+    ``Γ``'s square, so a few steps settle it)."""
     x = np.asarray(x0, dtype=np.float64).copy()
-    step_fd = 1e-6
     for _ in range(iterations):
         r = residuals(win, x).reshape(-1)
-        jac = np.empty((r.size, N_PARAMS))
-        for k in range(N_PARAMS):
-            xp = x.copy()
-            xp[k] += step_fd
-            jac[:, k] = (residuals(win, xp).reshape(-1) - r) / step_fd
-        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        step = np.linalg.lstsq(jacobian(win, x, r), -r, rcond=None)[0]
         x += step
         if not np.all(np.isfinite(x)):
             break
@@ -221,11 +236,8 @@ def fit_from_gravity(
     x = solve(win, x0, iterations)
     if not np.all(np.isfinite(x)):
         return refused("the fit did not converge")
-    everything = np.arange(n)
-    parts = np.array_split(everything, blocks)
-    jack = np.array([solve(win.take(np.setdiff1d(everything, b)), x, 3)[:9] for b in parts])
-    k = len(parts)
-    std = np.sqrt((k - 1) / k * np.sum((jack - jack.mean(axis=0)) ** 2, axis=0)).reshape(3, 3)
+    r = residuals(win, x).reshape(-1)
+    std = block_jackknife_std(jacobian(win, x, r), r, n, blocks)[:9].reshape(3, 3)
     rms = float(np.sqrt(np.mean(residuals(win, x) ** 2)))
     noise = float(np.sqrt(np.mean(residuals(still, x) ** 2)))
     point = x[9:12]

@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.gyro_elbow_fit import fit_from_elbow
 from threedarm_gui.core.gyro_gravity_fit import fit_from_gravity
 from threedarm_gui.core.live_fit_buffer import LiveFitBuffer, LiveSelfCalibration
 from threedarm_gui.core.samples import SensorStream
@@ -98,15 +99,20 @@ class GyroScaleFit:
     noise_ut: float = float("nan")
     applied: bool = False
     reason: str = ""
-    #: What the rotation was measured against: ``"field"`` (the magnetometer) or
-    #: ``"gravity"`` (:mod:`~threedarm_gui.core.gyro_gravity_fit`, where the field was not
-    #: uniform); for ``"gravity"`` also the fixed point in sensor axes (m) and why the
-    #: field was not used.
+    #: What the rotation was measured against: ``"field"`` (the magnetometer), or where the
+    #: field was not uniform ``"gravity"`` (the upper sensor,
+    #: :mod:`~threedarm_gui.core.gyro_gravity_fit`) or ``"elbow"`` (the forearm sensor against
+    #: the upper one, :mod:`~threedarm_gui.core.gyro_elbow_fit`); then also the point in
+    #: sensor axes (m: the shoulder, or the elbow in forearm-sensor axes), the window
+    #: equations' RMS moving and at rest (m/s²) and why the field was not used.
     reference: str = "field"
     point_m: Array | None = None
     field_reason: str = ""
     residual_rms_m_s2: float = float("nan")
     noise_rms_m_s2: float = float("nan")
+    #: ``"elbow"``: the forearm's clock offset the fit found with it (forearm stamp − upper
+    #: stamp, s; it is reported, the tracker keeps the calibration's).
+    lower_time_offset_s: float = float("nan")
 
     @property
     def max_deviation(self) -> float:
@@ -127,9 +133,11 @@ class GyroScaleFit:
             d["point_m"] = [float(v) for v in self.point_m]
         if self.field_reason:
             d["field_reason"] = self.field_reason
-        if self.reference == "gravity":
+        if self.reference != "field":
             d["residual_rms_m_s2"] = _finite(self.residual_rms_m_s2)
             d["noise_rms_m_s2"] = _finite(self.noise_rms_m_s2)
+        if self.reference == "elbow":
+            d["lower_time_offset_s"] = _finite(self.lower_time_offset_s)
         if self.applied:
             d["matrix"] = [[float(v) for v in row] for row in self.matrix]
             d["matrix_std"] = [[_finite(v) for v in row] for row in self.std]
@@ -318,16 +326,29 @@ def _fit_against_gravity(
         window_s=lim.window_s, min_rate_rad_s=lim.min_rate_rad_s,
         min_windows=lim.min_windows, blocks=lim.blocks, iterations=lim.iterations,
     )  # fmt: skip
-    fit = GyroScaleFit(
-        matrix=g.matrix, std=g.std, windows=g.windows,
-        field_norm_std_ut=field_fit.field_norm_std_ut, noise_ut=field_fit.noise_ut,
-        reference="gravity", point_m=g.point_m, field_reason=field_fit.reason,
-        residual_rms_m_s2=g.residual_rms_m_s2, noise_rms_m_s2=g.noise_rms_m_s2,
+    return _referenced_fit(
+        "gravity", g.matrix, g.std, g.windows, g.point_m, g.residual_rms_m_s2,
+        g.noise_rms_m_s2, g.reason, field_fit, lim,
     )  # fmt: skip
-    z = (g.matrix - np.eye(3)) / np.hypot(g.std, MODEL_ERROR)
+
+
+def _referenced_fit(
+    reference: str, matrix: Array, std: Array, windows: int, point_m: Array,
+    residual: float, noise: float, reason: str, field_fit: GyroScaleFit,
+    lim: GyroScaleLimits,
+) -> GyroScaleFit:  # fmt: skip
+    """A fit against ``reference`` (``gravity``, ``elbow``) as a :class:`GyroScaleFit`,
+    judged by the field fit's checks unless it was refused already (``reason``)."""
+    fit = GyroScaleFit(
+        matrix=matrix, std=std, windows=windows,
+        field_norm_std_ut=field_fit.field_norm_std_ut, noise_ut=field_fit.noise_ut,
+        reference=reference, point_m=point_m, field_reason=field_fit.reason,
+        residual_rms_m_s2=residual, noise_rms_m_s2=noise,
+    )  # fmt: skip
+    z = (matrix - np.eye(3)) / np.hypot(std, MODEL_ERROR)
     fit.chi2 = float(np.sum(z**2))
-    if g.reason:
-        fit.reason = g.reason
+    if reason:
+        fit.reason = reason
     else:
         _judge(fit, lim)
     return fit
@@ -345,6 +366,54 @@ def _judge(fit: GyroScaleFit, lim: GyroScaleLimits) -> None:
         fit.reason = f"no significant scale error (χ² {fit.chi2:.1f} < {lim.min_chi2:.1f})"
     else:
         fit.applied = True
+
+
+def trusted_upper_matrix(
+    calibration: BodyCalibration, upper_fit: GyroScaleFit | None, imu_calibrated: Collection[str]
+) -> Array | None:
+    """The upper gyro's correction when it can be the forearm's reference: a matrix the
+    calibration has, an IMU calibration (the identity), an applied fit, or a fit that found
+    no significant error (the identity); None otherwise (unknown, or refused)."""
+    if calibration.gyro_matrix_upper is not None:
+        return np.asarray(calibration.gyro_matrix_upper, dtype=np.float64)
+    if "upper" in imu_calibrated:
+        return np.eye(3)
+    if upper_fit is None:
+        return None
+    if upper_fit.applied:
+        return upper_fit.matrix
+    return np.eye(3) if upper_fit.reason.startswith("no significant") else None
+
+
+def against_elbow(
+    field_fit: GyroScaleFit,
+    streams: dict[str, SensorStream],
+    calibration: BodyCalibration,
+    upper_matrix: Array | None,
+    t_still_end: float,
+    still_s: float,
+    limits: GyroScaleLimits | None = None,
+) -> GyroScaleFit:
+    """The forearm's fit against the upper gyro through the elbow
+    (:mod:`~threedarm_gui.core.gyro_elbow_fit`) where its field fit refused a field that is
+    not uniform and the upper gyro can be the reference; ``field_fit`` otherwise."""
+    if field_fit.applied or not field_fit.reason.startswith("field not uniform"):
+        return field_fit
+    if upper_matrix is None or "upper" not in streams or "lower" not in streams:
+        return field_fit
+    lim = limits or GyroScaleLimits()
+    e = fit_from_elbow(
+        streams["upper"], streams["lower"], calibration.gyro_bias_upper_rad_s,
+        calibration.gyro_bias_lower_rad_s, upper_matrix, calibration.lower_time_offset_s,
+        (t_still_end - still_s / 2, t_still_end), t_still_end, t_still_end + FIT_S,
+        min_rate_rad_s=lim.min_rate_rad_s, blocks=lim.blocks, iterations=lim.iterations,
+    )  # fmt: skip
+    fit = _referenced_fit(
+        "elbow", e.matrix, e.std, e.windows, e.elbow_lower_m, e.residual_rms_m_s2,
+        e.noise_rms_m_s2, e.reason, field_fit, lim,
+    )  # fmt: skip
+    fit.lower_time_offset_s = e.lower_time_offset_s
+    return fit
 
 
 def _needs_fit(calibration: BodyCalibration, sensor: str, imu_calibrated: Collection[str]) -> bool:
@@ -378,6 +447,9 @@ def self_calibrate_gyros(
         fit = fit_gyro_matrix(
             streams[sensor], bias, t_still_end, still_s, limits, about_fixed_point=sensor == "upper"
         )
+        if sensor == "lower":
+            upper = trusted_upper_matrix(calibration, report.fits.get("upper"), imu_calibrated)
+            fit = against_elbow(fit, streams, calibration, upper, t_still_end, still_s, limits)
         report.fits[sensor] = fit
         if fit.applied:
             changes[f"gyro_matrix_{sensor}"] = fit.matrix
@@ -416,10 +488,11 @@ class GyroSelfCalibrator(LiveSelfCalibration):
     its samples cover ``FIT_S`` after the pre-roll (the fit's window in a file too) — then
     :attr:`done`, :attr:`matrices` the applied ``gyro_matrix_*`` fields, :attr:`report`.
 
-    The upper sensor's fit against gravity (where the field is not uniform) needs corrected
-    accelerometer readings, as in a file: until :meth:`set_accel_correction` says what the
-    accelerometer self-calibration found (nothing is a finding too), the upper sensor waits
-    for it instead of being fitted against gravity, and its last try comes after it."""
+    The fits where the field is not uniform (the upper sensor against gravity, the forearm
+    against the upper one through the elbow) need corrected accelerometer readings, as in
+    a file: until :meth:`set_accel_correction` says what the accelerometer
+    self-calibration found (nothing is a finding too), such a sensor waits for it, and its
+    last try comes after it."""
 
     def __init__(
         self,
@@ -442,6 +515,7 @@ class GyroSelfCalibrator(LiveSelfCalibration):
         self.report = GyroSelfCalibrationReport()
         self.matrices: dict[str, Array] = {}
         self._open = {s for s in SENSORS if _needs_fit(calibration, s, imu_calibrated)}
+        self._imu_calibrated = set(imu_calibrated)
         self.done = not self._open
         # Sensor → (A, b) of the accelerometer's correction; None: not known yet.
         self._accel: dict[str, tuple[Array, Array]] | None = None
@@ -458,36 +532,53 @@ class GyroSelfCalibrator(LiveSelfCalibration):
 
     def set_accel_correction(self, fits: dict[str, Any]) -> None:
         """The accelerometer self-calibration's applied fits (sensor → ``AccelFit``; empty:
-        none needed). The buffered readings are corrected with them for the gravity fit."""
+        none needed). The buffered readings are corrected with them for the fits against
+        gravity and the elbow."""
         known = dict(self._accel or {})
         for name, fit in fits.items():
             known[name] = (np.asarray(fit.matrix), np.asarray(fit.bias_m_s2))
         self._accel = known
-        if self._waiting:
-            self._waiting = False
-            self._attempt(final=True)
+        # A try now for the sensors that waited for it (the last one if the span is
+        # covered), not at the next retry: samples may have stopped coming.
+        if self._open and self._buf.t0 is not None:
+            final, self._waiting = self._waiting, False
+            self._attempt(final=final)
 
     def _attempt(self, final: bool) -> None:
         assert self._buf.t0 is not None
         t_still_end = self._buf.t0 + self.preroll_s
-        for name, stream in self._buf.streams(sorted(self._open)).items():
+        still_s = 2 * self.preroll_s  # the pre-roll is the settled half of the rest
+        known = self._accel is not None
+        # Both sensors' samples (the forearm's fit against the elbow reads the upper's),
+        # the accelerometers corrected once their finding is known.
+        streams = {n: self._corrected(n, s) for n, s in self._buf.streams().items()}
+        for name in [s for s in SENSORS if s in self._open]:  # the upper arm first
             bias = getattr(self.calibration, f"gyro_bias_{name}_rad_s")
-            gravity = name == "upper" and self._accel is not None
-            if gravity and self._accel is not None and name in self._accel:
-                a, b = self._accel[name]
-                stream = SensorStream(stream.t, (np.asarray(stream.acc) - b) @ a.T,
-                                      stream.gyr, stream.mag)  # fmt: skip
-            # The pre-roll is the rest: the fit's noise window is the settled half of a
-            # still pose twice as long.
-            fit = fit_gyro_matrix(stream, bias, t_still_end, 2 * self.preroll_s, self.limits,
-                                  about_fixed_point=gravity)  # fmt: skip
+            fit = fit_gyro_matrix(streams[name], bias, t_still_end, still_s, self.limits,
+                                  about_fixed_point=name == "upper" and known)  # fmt: skip
+            if name == "lower" and known:
+                upper = (
+                    self.matrices.get("gyro_matrix_upper")
+                    if "gyro_matrix_upper" in self.matrices
+                    else trusted_upper_matrix(
+                        self.calibration, self.report.fits.get("upper"), self._imu_calibrated
+                    )
+                )
+                fit = against_elbow(fit, streams, self.calibration, upper, t_still_end,
+                                    still_s, self.limits)  # fmt: skip
             self.report.fits[name] = fit
             if fit.applied:
                 self.matrices[f"gyro_matrix_{name}"] = fit.matrix
-            waits = name == "upper" and not gravity and fit.reason.startswith("field not")
-            if final and waits:
+            if final and not known and fit.reason.startswith("field not"):
                 self._waiting = True  # its last try comes with the accelerometers' finding
             elif fit.applied or final:
                 self._open.discard(name)
-                self._buf.rows[name] = []
+        if not self._open:
+            self._buf.clear()
         self.done = not self._open
+
+    def _corrected(self, name: str, s: SensorStream) -> SensorStream:
+        if self._accel is None or name not in self._accel:
+            return s
+        a, b = self._accel[name]
+        return SensorStream(s.t, (np.asarray(s.acc) - b) @ a.T, s.gyr, s.mag)

@@ -202,7 +202,7 @@ class LiveElbowRefinement(QObject):
         gyro_done = gyro.push_many(batch) if gyro is not None else False
         accel_done = accel.push_many(batch) if accel is not None else False
         if accel_done and accel is not None and gyro is not None and not gyro_done:
-            gyro.set_accel_correction(accel.fits)  # the upper gyro's fit against gravity
+            gyro.set_accel_correction(accel.fits)  # for the fits against gravity and the elbow
             gyro_done = gyro.done
         self.busy_s_max = max(self.busy_s_max, time.perf_counter() - t0)
         return status, gyro_done, accel_done
