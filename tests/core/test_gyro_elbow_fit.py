@@ -10,15 +10,19 @@ from typing import cast
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.gyro_elbow_fit import _turns
 from threedarm_gui.core.gyro_self_calibration import (
+    CHI2_6_P01,
+    MODEL_ERROR,
     GyroScaleFit,
     against_elbow,
     fit_gyro_matrix,
+    symmetric_disagreement,
     trusted_upper_matrix,
 )
 from threedarm_gui.core.joint_angles import joint_angles
@@ -133,6 +137,23 @@ def test_the_upper_gyro_is_a_reference_only_when_it_is_known() -> None:
     assert trusted_upper_matrix(cal, moved, ()) is None
     given = cast(BodyCalibration, SimpleNamespace(gyro_matrix_upper=m))
     assert np.array_equal(trusted_upper_matrix(given, moved, ()), m)  # type: ignore[arg-type]
+    # An upper arm hanging still while the forearm works: its unknown scale error has
+    # nothing to act on, so the identity is the reference; one that turned a little is not.
+    still = GyroScaleFit(windows=0, reason="too little rotation: 0 windows of 0.1 s above 20 °/s")
+    assert np.array_equal(trusted_upper_matrix(cal, still, ()), np.eye(3))  # type: ignore[arg-type]
+    some = GyroScaleFit(windows=150, reason="too little rotation: 150 windows of 0.1 s")
+    assert trusted_upper_matrix(cal, some, ()) is None
+
+
+def test_the_disagreement_ignores_the_turn_between_the_chips_and_sees_a_scale() -> None:
+    m = np.diag([1.02, 0.99, 1.01]) + 0.004
+    std = np.full((3, 3), 0.002)
+    turned = Rotation.from_rotvec(np.radians([0.5, -0.4, 0.3])).as_matrix() @ m
+    assert symmetric_disagreement(turned, std, m, std) < 1.0  # 0.5° between the axes
+    assert float(np.sum(((turned - m) / np.sqrt(2 * std**2 + MODEL_ERROR**2)) ** 2)) > 16.8
+    scaled = m @ np.diag([1.02, 1.0, 1.0])  # 2 % more on x: 6 of its standard errors
+    assert symmetric_disagreement(scaled, std, m, std) > CHI2_6_P01
+    assert symmetric_disagreement(m, std, m, std) == 0.0
 
 
 def _elbow_flexion_rms(seed: int, elbow: bool, monkeypatch: pytest.MonkeyPatch) -> float:
@@ -159,3 +180,32 @@ def test_a_magnet_near_the_workspace_no_longer_costs_the_elbow_angle(
     with_elbow = _elbow_flexion_rms(109, True, monkeypatch)
     without = _elbow_flexion_rms(109, False, monkeypatch)
     assert with_elbow < 1.5 and without > 2.0 * with_elbow, (with_elbow, without)
+
+
+@pytest.mark.parametrize("seed", [203, 215])
+def test_a_field_bent_along_a_repeated_path_is_caught_by_the_elbow(seed: int) -> None:
+    # Flexion + pronation near a magnet, the upper arm hanging still: the field's norm
+    # barely changes along the forearm's path, so the field fit passes its checks, but the
+    # field's bend repeats with every flexion and the fit takes it for a scale error. The
+    # elbow's fit (the still upper gyro as its reference) disagrees and replaces it. On
+    # these two sessions it is clearly closer to the true inverse; on others of the kind
+    # the two are about as good (held-out figures in the README).
+    cfg = SimConfig(
+        movement=MovementSpec(kind="flexpron"), duration_s=70.0, seed=seed,
+        sensors=SensorModel(), realism=Realism(("imu", "dipole")),
+    )  # fmt: skip
+    sim = simulate(cfg)
+    streams, _ = accel_corrected_streams(sim.streams, set())
+    setup = tracking_setup(streams, TrackerConfig(side=cfg.side))
+    assert setup.gyro is not None
+    upper, lower = setup.gyro.fits["upper"], setup.gyro.fits["lower"]
+    assert upper.reason.startswith("too little rotation") and upper.windows == 0
+    assert lower.applied and lower.reference == "elbow", lower.reason
+    assert lower.field_reason.startswith("field fit disagrees with the elbow's")
+    cal = setup.config.calibration
+    t_still_end = float(min(s.t[0] for s in streams.values())) + STILL_S
+    field = fit_gyro_matrix(streams["lower"], cal.gyro_bias_lower_rad_s, t_still_end, STILL_S)
+    assert field.applied  # alone, the field fit would have been used
+    err_field, _ = _symmetric_error(field, cfg)
+    err_elbow, _ = _symmetric_error(lower, cfg)
+    assert err_elbow < 0.5 * err_field, (err_elbow, err_field)  # 0.4 % against 1.2-1.5 %

@@ -42,7 +42,10 @@ def test_live_samples_give_the_files_gyro_matrices(qtbot: Any) -> None:
         res.streams, upper_length_m=cfg.upper_length_m, lower_length_m=cfg.lower_length_m
     )
     t_still_end = samples[0].t + STILL_S
-    file_cal, _ = self_calibrate_gyros(cal0, res.streams, t_still_end, STILL_S)
+    # As `threedarm process` fits: on the accelerometers' corrected readings (the forearm's
+    # fit against the elbow, its second opinion, reads them).
+    corrected, _ = accel_corrected_streams(res.streams, set())
+    file_cal, _ = self_calibrate_gyros(cal0, corrected, t_still_end, STILL_S)
     assert file_cal.gyro_matrix_upper is not None and file_cal.gyro_matrix_lower is not None
     session = FakeSession()
     live = LiveElbowRefinement(session, poll_ms=10)

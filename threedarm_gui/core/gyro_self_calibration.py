@@ -56,8 +56,9 @@ Array = NDArray[np.float64]
 SENSORS = ("upper", "lower")
 #: Seconds after the still pose the fit looks at.
 FIT_S = 300.0
-#: The 1 % point of χ² with 9 degrees of freedom.
+#: The 1 % points of χ² with 9 and 6 degrees of freedom.
 CHI2_9_P01 = 21.666
+CHI2_6_P01 = 16.812
 #: Error of the fit's model (fraction) that the jackknife cannot see, since every block has
 #: it: on synthetic turns of up to 4.5 rad/s at 100 Hz (``tests/core``) the fit was up to
 #: 0.2 % off where its jackknife said 0.1 %. Added to the standard errors of the χ² test.
@@ -373,7 +374,8 @@ def trusted_upper_matrix(
 ) -> Array | None:
     """The upper gyro's correction when it can be the forearm's reference: a matrix the
     calibration has, an IMU calibration (the identity), an applied fit, or a fit that found
-    no significant error (the identity); None otherwise (unknown, or refused)."""
+    no significant error or an arm that never turned fast enough to fit (the identity);
+    None otherwise (unknown, or refused)."""
     if calibration.gyro_matrix_upper is not None:
         return np.asarray(calibration.gyro_matrix_upper, dtype=np.float64)
     if "upper" in imu_calibrated:
@@ -382,7 +384,12 @@ def trusted_upper_matrix(
         return None
     if upper_fit.applied:
         return upper_fit.matrix
-    return np.eye(3) if upper_fit.reason.startswith("no significant") else None
+    if upper_fit.reason.startswith("no significant"):
+        return np.eye(3)
+    # An upper arm that never turned at ``min_rate_rad_s`` (20 °/s) for a window: a few %
+    # of scale error of so little rotation is below what the elbow fit resolves.
+    still = upper_fit.reason.startswith("too little") and not upper_fit.windows
+    return np.eye(3) if still else None
 
 
 def against_elbow(
@@ -395,9 +402,12 @@ def against_elbow(
     limits: GyroScaleLimits | None = None,
 ) -> GyroScaleFit:
     """The forearm's fit against the upper gyro through the elbow
-    (:mod:`~threedarm_gui.core.gyro_elbow_fit`) where its field fit refused a field that is
-    not uniform and the upper gyro can be the reference; ``field_fit`` otherwise."""
-    if field_fit.applied or not field_fit.reason.startswith("field not uniform"):
+    (:mod:`~threedarm_gui.core.gyro_elbow_fit`) where the upper gyro can be the reference and
+    the field fit refused a field that is not uniform, or passed but disagrees with the
+    elbow's beyond their errors (χ² of the difference at least ``min_chi2``); ``field_fit``
+    otherwise."""
+    refused = not field_fit.applied and field_fit.reason.startswith("field not uniform")
+    if not (refused or field_fit.applied):
         return field_fit
     if upper_matrix is None or "upper" not in streams or "lower" not in streams:
         return field_fit
@@ -413,7 +423,37 @@ def against_elbow(
         e.noise_rms_m_s2, e.reason, field_fit, lim,
     )  # fmt: skip
     fit.lower_time_offset_s = e.lower_time_offset_s
+    if refused:
+        return fit
+    # The field fit passed its checks; the elbow's is the second opinion. A field that
+    # bends along a repeated path while its norm stays put passes the uniformity check and
+    # biases the field fit (by 1-4 % on realistic flexion + pronation near a magnet); the
+    # elbow does not see the field. Where the two agree within their errors the field
+    # fit, the more precise, stays.
+    if e.reason:
+        return field_fit
+    chi2 = symmetric_disagreement(field_fit.matrix, field_fit.std, e.matrix, e.std)
+    if not chi2 >= CHI2_6_P01:
+        return field_fit
+    fit.field_reason = (
+        f"field fit disagrees with the elbow's (χ² {chi2:.1f} ≥ {CHI2_6_P01:.1f}): "
+        f"the field bends along the path"
+    )
     return fit
+
+
+def symmetric_disagreement(m1: Array, std1: Array, m2: Array, std2: Array) -> float:
+    """χ² (6 degrees of freedom) of the symmetric part of ``m1 − m2`` (3, 3) against the
+    standard errors ``std1``, ``std2`` (3, 3) and ``MODEL_ERROR``, entries taken as
+    independent. Only the symmetric part: the field fit gives the gyro in the
+    magnetometer's axes, the elbow's in the accelerometer's, and the small turn between
+    the two chips is antisymmetric to first order (``(I + [δ]×) M − M ≈ [δ]×``)."""
+    var = np.asarray(std1) ** 2 + np.asarray(std2) ** 2 + MODEL_ERROR**2
+    d = np.asarray(m1) - np.asarray(m2)
+    sym, sym_var = 0.5 * (d + d.T), 0.25 * (var + var.T)
+    sym_var[np.diag_indices(3)] = np.diag(var)
+    upper = np.triu_indices(3)
+    return float(np.sum(sym[upper] ** 2 / sym_var[upper]))
 
 
 def _needs_fit(calibration: BodyCalibration, sensor: str, imu_calibrated: Collection[str]) -> bool:
@@ -492,7 +532,10 @@ class GyroSelfCalibrator(LiveSelfCalibration):
     against the upper one through the elbow) need corrected accelerometer readings, as in
     a file: until :meth:`set_accel_correction` says what the accelerometer
     self-calibration found (nothing is a finding too), such a sensor waits for it, and its
-    last try comes after it."""
+    last try comes after it. A forearm whose field fit passes is decided at once: the
+    elbow's second opinion (:func:`against_elbow`) is asked only if that finding is known
+    by then (the accelerometers needed no correction, or it came first), so as not to keep
+    the gyro uncorrected for the minutes the accelerometers' fit may take."""
 
     def __init__(
         self,
@@ -569,6 +612,8 @@ class GyroSelfCalibrator(LiveSelfCalibration):
             self.report.fits[name] = fit
             if fit.applied:
                 self.matrices[f"gyro_matrix_{name}"] = fit.matrix
+            else:
+                self.matrices.pop(f"gyro_matrix_{name}", None)
             if final and not known and fit.reason.startswith("field not"):
                 self._waiting = True  # its last try comes with the accelerometers' finding
             elif fit.applied or final:
