@@ -174,3 +174,31 @@ def test_a_long_session_is_refined_from_its_start_as_from_the_whole(monkeypatch)
         (cal.upper_sensor_to_segment, cal_all.upper_sensor_to_segment),
     ]:
         assert math.degrees(qt.angle_between(a, b)) < 0.05
+
+
+def test_an_upper_heading_not_pinned_down_keeps_the_forearms_turn_and_clock() -> None:
+    # Every realistic effect but the outages: the elbow motion leaves the upper heading δ
+    # ±2.6° (over the 1° limit), while the forearm's clock offset is pinned to a few ms.
+    # Before, the failed δ check threw away τ and φ too (pronation 5-6° RMS on such files).
+    from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
+    from threedarm_gui.core.tracking_setup import tracking_setup
+    from threedarm_gui.sim import EFFECTS, Realism, SensorModel
+    from threedarm_gui.sim.simulate import ArmSimulator
+
+    effects = tuple(e for e in EFFECTS if e != "outages")
+    cfg = SimConfig(
+        movement=MovementSpec(kind="free"), duration_s=70.0, seed=305, sensors=SensorModel(),
+        realism=Realism(effects),
+    )  # fmt: skip
+    streams, _ = accel_corrected_streams(simulate(cfg).streams, set())
+    setup = tracking_setup(streams, TrackerConfig(side=cfg.side))
+    report = setup.heading
+    assert report is not None and not report.checks.ok
+    failed = [c.name for c in report.checks.checks if not c.passed and c.severity == "error"]
+    assert failed == ["elbow_axis_precision"]
+    assert not report.applied[0]  # δ is not used
+    clocks = ArmSimulator(cfg).clocks
+    t = np.array([40.0])
+    truth = float(clocks["lower"](t)[0] - clocks["upper"](t)[0])
+    tau = setup.config.calibration.lower_time_offset_s
+    assert report.lag_applied and abs(tau - truth) < 0.005, (tau, truth)

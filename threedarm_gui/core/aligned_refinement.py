@@ -56,7 +56,8 @@ Both segments are still the identity in GB at the pose: the forearm's segment th
 set as the calibration's ``lower_time_offset_s``. Each of δ, φ and τ is applied only when
 it is at least twice its standard error (smaller, it is as likely the fit's noise), δ and φ
 also only from ``min_correction_deg`` on, τ only when its standard error is at most
-``max_lag_std_s``.
+``max_lag_std_s``. A failed check keeps the still-pose calibration, except that φ and τ
+are still applied when the only failure is the upper heading's precision (δ is then not).
 
 Batch: :func:`aligned_calibration` (still pose, then this refinement over the session's
 elbow motion: the rest nearest the still pose and the minute after it, looked for in the
@@ -393,6 +394,10 @@ def _last_bad_before(grid: CommonGrid, b: int) -> int:
         k = nxt + 1
 
 
+#: The check on the upper heading's precision (``elbow_axis_checks``).
+UPPER_PRECISION_CHECK = "elbow_axis_precision"
+
+
 def refine_aligned_on_grid(
     calibration: BodyCalibration,
     grid: CommonGrid,
@@ -468,8 +473,15 @@ def refine_aligned_on_grid(
             "forearm against the upper one: strap both aligned with the arm.",
         )
     )  # fmt: skip
-    if not report.checks.ok:
+    # The upper heading δ is the one estimate the elbow axis's precision bounds; φ and τ have
+    # their own checks. When δ alone is not pinned down, φ and τ are still used (a file's
+    # refinement is not retried; live, the report is not ok and the refiner waits for more
+    # elbow motion): on realistic sessions the imprecise δ had cost the forearm its strap
+    # turn and its clock offset too, 5-6° of pronation.
+    failed = {c.name for c in report.checks.checks if not c.passed and c.severity == "error"}
+    if failed - {UPPER_PRECISION_CHECK}:
         return calibration, report
+    upper_pinned = not failed
     report.lower_time_offset_s = fit.lag_s
     report.lower_time_offset_std_s = math.sqrt(max(float(fit.cov[5, 5]), 0.0))
     # The grid holds the raw stamps, so τ replaces the calibration's offset (0 from the
@@ -483,7 +495,7 @@ def refine_aligned_on_grid(
         calibration = dataclasses.replace(calibration, lower_time_offset_s=fit.lag_s)
     k = lim.min_significance
     floor = math.radians(lim.min_correction_deg)
-    delta_used = delta if abs(delta) >= max(floor, k * std) else 0.0
+    delta_used = delta if upper_pinned and abs(delta) >= max(floor, k * std) else 0.0
     phi_std = math.sqrt(max(float(fit.cov[4, 4]), 0.0))
     phi_used = fit.phi_rad if abs(fit.phi_rad) >= max(floor, k * phi_std) else 0.0
     report.applied = (delta_used != 0.0, phi_used != 0.0)
@@ -505,7 +517,9 @@ def refine_aligned_heading(
     ``streams``: ``upper`` and ``lower`` containing, at or before ``t_from``, a rest in the
     still pose (at least ``limits.min_anchor_s``), then movement with elbow flexion while
     the upper arm changes direction. Returns the refined calibration and the report; when
-    a check fails the calibration is returned unchanged and ``report.reason`` says why.
+    a check fails the calibration is returned unchanged and ``report.reason`` says why,
+    except when only the upper heading is not pinned down (``UPPER_PRECISION_CHECK``): the
+    forearm's turn φ and clock offset τ are then applied (each by its own checks), δ not.
     """
     # The fit uses the rest in the pose nearest to t_from and at most MAX_FIT_S after it:
     # look for it in the session's start first (a shift's session would otherwise be
