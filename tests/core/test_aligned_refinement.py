@@ -179,7 +179,8 @@ def test_a_long_session_is_refined_from_its_start_as_from_the_whole(monkeypatch)
 def test_an_upper_heading_not_pinned_down_keeps_the_forearms_turn_and_clock() -> None:
     # Every realistic effect but the outages: the elbow motion leaves the upper heading δ
     # ±2.6° (over the 1° limit), while the forearm's clock offset is pinned to a few ms.
-    # Before, the failed δ check threw away τ and φ too (pronation 5-6° RMS on such files).
+    # Before, the failed δ check threw away τ too (up to 4° RMS of pronation on such files);
+    # φ stays out with δ (its standard error is optimistic while the elbow axis is loose).
     from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
     from threedarm_gui.core.tracking_setup import tracking_setup
     from threedarm_gui.sim import EFFECTS, Realism, SensorModel
@@ -196,7 +197,7 @@ def test_an_upper_heading_not_pinned_down_keeps_the_forearms_turn_and_clock() ->
     assert report is not None and not report.checks.ok
     failed = [c.name for c in report.checks.checks if not c.passed and c.severity == "error"]
     assert failed == ["elbow_axis_precision"]
-    assert not report.applied[0]  # δ is not used
+    assert report.applied == (False, False)  # neither δ nor φ is used
     clocks = ArmSimulator(cfg).clocks
     t = np.array([40.0])
     truth = float(clocks["lower"](t)[0] - clocks["upper"](t)[0])

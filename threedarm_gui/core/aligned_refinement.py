@@ -56,8 +56,8 @@ Both segments are still the identity in GB at the pose: the forearm's segment th
 set as the calibration's ``lower_time_offset_s``. Each of δ, φ and τ is applied only when
 it is at least twice its standard error (smaller, it is as likely the fit's noise), δ and φ
 also only from ``min_correction_deg`` on, τ only when its standard error is at most
-``max_lag_std_s``. A failed check keeps the still-pose calibration, except that φ and τ
-are still applied when the only failure is the upper heading's precision (δ is then not).
+``max_lag_std_s``. A failed check keeps the still-pose calibration, except that τ is
+still applied when the only failure is the upper heading's precision (δ and φ are not).
 
 Batch: :func:`aligned_calibration` (still pose, then this refinement over the session's
 elbow motion: the rest nearest the still pose and the minute after it, looked for in the
@@ -473,11 +473,11 @@ def refine_aligned_on_grid(
             "forearm against the upper one: strap both aligned with the arm.",
         )
     )  # fmt: skip
-    # The upper heading δ is the one estimate the elbow axis's precision bounds; φ and τ have
-    # their own checks. When δ alone is not pinned down, φ and τ are still used (a file's
-    # refinement is not retried; live, the report is not ok and the refiner waits for more
-    # elbow motion): on realistic sessions the imprecise δ had cost the forearm its strap
-    # turn and its clock offset too, 5-6° of pronation.
+    # When the upper heading δ alone is not pinned down, the clock offset τ, which has its own
+    # check, is still used (a file's refinement is not retried; live, the report is not ok
+    # and the refiner waits for more elbow motion): on realistic sessions dropping it had
+    # cost up to 4° RMS of pronation. φ is not: with the elbow axis loose its standard error
+    # is optimistic (3.5 ± 0.4° found on a session without strap errors).
     failed = {c.name for c in report.checks.checks if not c.passed and c.severity == "error"}
     if failed - {UPPER_PRECISION_CHECK}:
         return calibration, report
@@ -497,7 +497,8 @@ def refine_aligned_on_grid(
     floor = math.radians(lim.min_correction_deg)
     delta_used = delta if upper_pinned and abs(delta) >= max(floor, k * std) else 0.0
     phi_std = math.sqrt(max(float(fit.cov[4, 4]), 0.0))
-    phi_used = fit.phi_rad if abs(fit.phi_rad) >= max(floor, k * phi_std) else 0.0
+    pinned = upper_pinned and abs(fit.phi_rad) >= max(floor, k * phi_std)
+    phi_used = fit.phi_rad if pinned else 0.0
     report.applied = (delta_used != 0.0, phi_used != 0.0)
     if delta_used == 0.0 and phi_used == 0.0:
         return calibration, report
@@ -519,7 +520,7 @@ def refine_aligned_heading(
     the upper arm changes direction. Returns the refined calibration and the report; when
     a check fails the calibration is returned unchanged and ``report.reason`` says why,
     except when only the upper heading is not pinned down (``UPPER_PRECISION_CHECK``): the
-    forearm's turn φ and clock offset τ are then applied (each by its own checks), δ not.
+    forearm's clock offset τ is then applied (by its own check), δ and φ not.
     """
     # The fit uses the rest in the pose nearest to t_from and at most MAX_FIT_S after it:
     # look for it in the session's start first (a shift's session would otherwise be
