@@ -179,7 +179,7 @@ def test_a_long_session_is_refined_from_its_start_as_from_the_whole(monkeypatch)
 def test_an_upper_heading_not_pinned_down_keeps_the_forearms_turn_and_clock() -> None:
     # Every realistic effect but the outages: the elbow motion leaves the upper heading δ
     # ±2.6° (over the 1° limit), while the forearm's clock offset is pinned to a few ms.
-    # Before, the failed δ check threw away τ too (up to 4° RMS of pronation on such files);
+    # Before, the failed δ check threw away τ too (up to 2.7° RMS of pronation on such files);
     # φ stays out with δ (its standard error is optimistic while the elbow axis is loose).
     from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
     from threedarm_gui.core.tracking_setup import tracking_setup

@@ -476,7 +476,7 @@ def refine_aligned_on_grid(
     # When the upper heading δ alone is not pinned down, the clock offset τ, which has its own
     # check, is still used (a file's refinement is not retried; live, the report is not ok
     # and the refiner waits for more elbow motion): on realistic sessions dropping it had
-    # cost up to 4° RMS of pronation. φ is not: with the elbow axis loose its standard error
+    # cost up to 2.7° RMS of pronation. φ is not: with the elbow axis loose its standard error
     # is optimistic (3.5 ± 0.4° found on a session without strap errors).
     failed = {c.name for c in report.checks.checks if not c.passed and c.severity == "error"}
     if failed - {UPPER_PRECISION_CHECK}:

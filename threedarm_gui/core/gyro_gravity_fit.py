@@ -123,17 +123,13 @@ def rate_derivative(
     return wd, near_break
 
 
-def _cross_o(v: Array, o: Array) -> Array:
-    return np.cross(v, o)
-
-
 def residuals(win: GravityWindows, x: Array) -> Array:
     """``s(e) − s(s) − Σ Δt s̄ × ω̄`` (W, 3) m/s² at parameters ``x`` (15,)."""
     m = x[:9].reshape(3, 3)
     o, c = x[9:12], x[12:15]
     om = win.w @ m.T
     omd = win.wd @ m.T
-    s = win.f - c + _cross_o(omd, o) + np.cross(om, _cross_o(om, o))
+    s = win.f - c + np.cross(omd, o) + np.cross(om, np.cross(om, o))
     sm = 0.5 * (s[:, 1:] + s[:, :-1])
     wm = 0.5 * (om[:, 1:] + om[:, :-1])
     integral = np.einsum("wl,wlk->wk", win.dt, np.cross(sm, wm))
@@ -238,7 +234,7 @@ def fit_from_gravity(
         return refused("the fit did not converge")
     r = residuals(win, x).reshape(-1)
     std = block_jackknife_std(jacobian(win, x, r), r, n, blocks)[:9].reshape(3, 3)
-    rms = float(np.sqrt(np.mean(residuals(win, x) ** 2)))
+    rms = float(np.sqrt(np.mean(r**2)))
     noise = float(np.sqrt(np.mean(residuals(still, x) ** 2)))
     point = x[9:12]
     reason = ""

@@ -404,8 +404,8 @@ def against_elbow(
     """The forearm's fit against the upper gyro through the elbow
     (:mod:`~threedarm_gui.core.gyro_elbow_fit`) where the upper gyro can be the reference and
     the field fit refused a field that is not uniform, or passed but disagrees with the
-    elbow's beyond their errors (χ² of the difference at least ``min_chi2``); ``field_fit``
-    otherwise."""
+    elbow's beyond their errors (:func:`symmetric_disagreement` at least ``CHI2_6_P01``);
+    ``field_fit`` otherwise."""
     refused = not field_fit.applied and field_fit.reason.startswith("field not uniform")
     if not (refused or field_fit.applied):
         return field_fit
