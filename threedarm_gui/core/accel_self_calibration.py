@@ -551,17 +551,6 @@ def accel_corrected_streams(
     return out, report
 
 
-def _shortest_arc(a: Array, b: Array) -> Array:
-    """The unit quaternion of the least rotation taking direction ``a`` (3,) onto ``b``."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    axis = np.cross(a, b)
-    s = float(np.linalg.norm(axis))
-    if s < 1e-12:
-        return qt.IDENTITY.copy()
-    return qt.from_axis_angle(axis / s, math.atan2(s, float(a @ b)))
-
-
 def _triad(f: Array, m: Array) -> Array:
     """``q_ENU_sensor`` (4,) from one specific force and field (sensor axes)."""
     from threedarm_gui.core.triad import triad_quaternion
@@ -607,7 +596,7 @@ def accel_corrected_calibration(
             turn = qt.multiply(qt.conjugate(tilt0), tilt1)
             heading_change[name] = math.remainder(h1 - h0, 2 * math.pi)
         else:
-            turn = _shortest_arc(f1, f0)
+            turn = qt.shortest_arc(f1, f0)
         changes[f"{name}_sensor_to_segment"] = qt.normalize(qt.multiply(s2s, turn))
         up = f1 / np.linalg.norm(f1)
         dip = math.asin(float(np.clip(-(m0 @ up) / np.linalg.norm(m0), -1.0, 1.0)))

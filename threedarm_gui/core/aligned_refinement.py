@@ -57,20 +57,34 @@ set as the calibration's ``lower_time_offset_s``. Each of δ, φ and τ is appli
 it is at least twice its standard error (smaller, it is as likely the fit's noise), δ and φ
 also only from ``min_correction_deg`` on, τ only when its standard error is at most
 ``max_lag_std_s``. A failed check keeps the still-pose calibration, except that τ is
-still applied when the only failure is the upper heading's precision (δ and φ are not).
+still applied when the only failure is the upper heading's precision (δ and φ are not),
+and δ and τ when it is φ's precision.
+
+**Radio gaps.** The gyros cannot be integrated across a gap, and over BLE the first one
+usually comes before the free movement (in the swing or the rest after it). A gap of one
+sensor while the elbow holds still is bridged: the missing sensor's rates are the other's
+turned by the relative orientation, which is held across it (checked by the relative rate
+on both sides, :func:`bridge_still_elbow_gaps`; with a clock offset τ the held orientation
+keeps the lag τ·ω of that moment). After a gap that is not bridged, each gap-free stretch
+of at least ``MIN_STRETCH_S`` joins the fit with its own start: both accelerometers' mean
+vertical over the stretch fixes the relative orientation there up to a turn ψ about the
+vertical, a parameter of its own, observable as φ is. The later stretches pin down j1, j2
+(so δ) and τ; φ comes from the stretch from the pose alone, since after a gap the
+pronation's zero is lost (a turn ψ there is φ plus a pronation). When that stretch has no
+elbow motion φ is not fitted, and δ and τ are still applied on their own checks.
 
 Batch: :func:`aligned_calibration` (still pose, then this refinement over the session's
 elbow motion: the rest nearest the still pose and the minute after it, looked for in the
 first ``HEAD_S`` first); live: :class:`AlignedHeadingRefiner`. When a check fails (too little elbow
 motion, too little upper-arm tilt while the elbow moved, a fit that does not explain the
-data, a gap before enough motion) the still-pose calibration is kept and the report says
-why.
+data) the still-pose calibration is kept and the report says why.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -179,6 +193,12 @@ class HingeHeadingFit:
     signal_rms_rad_s: float
     flexion_range_deg: float
     n: int
+    #: Gap-free stretches the fit used (the one from the pose, if it had elbow motion, and
+    #: those after radio gaps).
+    stretches: int = 1
+    #: False when the stretch from the pose had too little elbow motion: φ is then 0 with
+    #: an infinite variance.
+    phi_fitted: bool = True
 
     @property
     def relative_residual(self) -> float:
@@ -203,34 +223,71 @@ class AlignedHeadingReport(ElbowAxisReport):
     hinge_fit: HingeHeadingFit | None = None
 
 
-def _rotate_about(u: Array, angle: float, x: Array) -> Array:
-    """Rodrigues: rows of ``x`` (N, 3) turned by ``angle`` about the unit rows of ``u``."""
-    c, s = math.cos(angle), math.sin(angle)
+def _rotate_about(u: Array, angle: float | Array, x: Array) -> Array:
+    """Rodrigues: rows of ``x`` (N, 3) turned by ``angle`` (rad, scalar or (N,)) about the
+    unit rows of ``u``."""
+    ang = np.asarray(angle, dtype=np.float64)
+    c = np.cos(ang)[..., None] if ang.ndim else math.cos(float(ang))
+    s = np.sin(ang)[..., None] if ang.ndim else math.sin(float(ang))
     dot = np.einsum("ni,ni->n", u, x)[:, None]
     out: Array = x * c + np.cross(u, x) * s + u * dot * (1.0 - c)
     return out
 
 
-def fit_hinge_heading(
-    gyr_upper: Array,
-    gyr_lower: Array,
-    q_ul0: Array,
-    up_upper: Array,
-    dt: float,
-    j1_init: Array,
-    j2_init: Array,
-    *,
-    huber_rad_s: float = 0.05,
-) -> HingeHeadingFit:
-    """Fit ``j1``, ``j2``, the relative heading φ at the pose and the forearm's clock lag τ
-    (see the module doc).
+@dataclass(frozen=True)
+class HingeSegment:
+    """A stretch of the session after a radio gap, for :func:`fit_hinge_heading`.
 
-    ``gyr_upper`` / ``gyr_lower`` (N, 3) bias-corrected rad/s on one grid of step ``dt``,
-    sample 0 in the pose; ``q_ul0`` (4,) the relative orientation there for φ = 0;
-    ``up_upper`` (3,) the pose's vertical in upper-sensor axes; ``j1_init`` / ``j2_init``
-    (3,) the flexion axis (upper axes) and forearm long axis (lower axes, also the prior).
-    Raises :class:`CalibrationError` when too few samples show elbow motion.
-    """
+    ``gyr_upper`` / ``gyr_lower`` (N, 3) bias-corrected rad/s on the fit's grid; ``q_ul0``
+    (4,) the relative orientation at its first sample and ``up_upper`` (3,) the vertical
+    there in upper-sensor axes, both from the accelerometers (:func:`segment_anchor`): the
+    gyros cannot be integrated across the gap, and gravity fixes ``q_ul0`` only up to a turn
+    about the vertical, which the fit finds as a parameter of the stretch's own (the elbow's
+    hinge makes it observable, as φ)."""
+
+    gyr_upper: Array
+    gyr_lower: Array
+    q_ul0: Array
+    up_upper: Array
+
+
+def segment_anchor(
+    gyr_upper: Array, gyr_lower: Array, acc_upper: Array, acc_lower: Array, dt: float
+) -> tuple[Array, Array]:
+    """(q_ul0 (4,), up_upper (3,)) at the first sample of a stretch for :class:`HingeSegment`
+    from its bias-corrected rates (N, 3, rad/s) and specific forces (N, 3, m/s²): each
+    sensor's mean specific force over the stretch, turned back to its first sample by the
+    gyro, is its vertical there (the arm's own accelerations average out: their mean is the
+    change of velocity over the stretch's duration), and ``q_ul0`` is the least turn taking
+    the forearm's vertical onto the upper's (right up to the turn about the vertical)."""
+    up_u = unit(np.mean(qt.rotate(integrate_gyro(gyr_upper, dt), acc_upper), axis=0))
+    up_l = unit(np.mean(qt.rotate(integrate_gyro(gyr_lower, dt), acc_lower), axis=0))
+    return qt.shortest_arc(up_l, up_u), up_u
+
+
+#: A stretch after a gap joins the fit only with this much elbow motion (samples above
+#: ``MIN_RELATIVE_RATE_RAD_S``), as the fit as a whole.
+MIN_MOTION_SAMPLES = 50
+#: Turns tried for a later stretch's heading before the joint fit (its least-squares start).
+_PSI_GRID = np.radians(np.arange(0.0, 360.0, 15.0))
+
+
+@dataclass
+class _Stretch:
+    """One stretch's samples with elbow motion, ready for the residuals."""
+
+    w_u: Array
+    v_l: Array
+    u_t: Array
+    q_ul: Array
+    dv_l: Array
+    w_l: Array
+    rate0: Array
+
+
+def _stretch(
+    gyr_upper: Array, gyr_lower: Array, q_ul0: Array, up_upper: Array, dt: float
+) -> _Stretch:
     q_ul = relative_orientation(gyr_upper, gyr_lower, dt, q_ul0)
     q_wu = integrate_gyro(gyr_upper, dt)
     u_t = qt.rotate(qt.conjugate(q_wu), np.broadcast_to(unit(up_upper), gyr_upper.shape))
@@ -244,10 +301,57 @@ def fit_hinge_heading(
     dv_l = qt.rotate(q_ul, np.gradient(w_l, dt, axis=0))
     rate0 = np.linalg.norm(v_l - w_u, axis=1)
     use = rate0 > MIN_RELATIVE_RATE_RAD_S
-    if np.count_nonzero(use) < 50:
+    return _Stretch(w_u[use], v_l[use], u_t[use], q_ul[use], dv_l[use], w_l[use], rate0[use])
+
+
+def fit_hinge_heading(
+    gyr_upper: Array,
+    gyr_lower: Array,
+    q_ul0: Array,
+    up_upper: Array,
+    dt: float,
+    j1_init: Array,
+    j2_init: Array,
+    *,
+    huber_rad_s: float = 0.05,
+    later: Sequence[HingeSegment] = (),
+) -> HingeHeadingFit:
+    """Fit ``j1``, ``j2``, the relative heading φ at the pose and the forearm's clock lag τ
+    (see the module doc).
+
+    ``gyr_upper`` / ``gyr_lower`` (N, 3) bias-corrected rad/s on one grid of step ``dt``,
+    sample 0 in the pose; ``q_ul0`` (4,) the relative orientation there for φ = 0;
+    ``up_upper`` (3,) the pose's vertical in upper-sensor axes; ``j1_init`` / ``j2_init``
+    (3,) the flexion axis (upper axes) and forearm long axis (lower axes, also the prior).
+    ``later``: stretches after radio gaps (same grid step), each with a heading turn of its
+    own fitted too; they pin down j1, j2 and τ, not φ (which is defined at the pose). When
+    the stretch from the pose has too little elbow motion, φ is not fitted: it is returned
+    as 0 with an infinite variance. Raises :class:`CalibrationError` when too few samples
+    show elbow motion.
+    """
+    first = _stretch(gyr_upper, gyr_lower, q_ul0, up_upper, dt)
+    rest = [_stretch(g.gyr_upper, g.gyr_lower, g.q_ul0, g.up_upper, dt) for g in later]
+    rest = [r for r in rest if len(r.rate0) >= MIN_MOTION_SAMPLES]
+    fit_phi = len(first.rate0) >= MIN_MOTION_SAMPLES
+    parts = ([first] if fit_phi else []) + rest
+    if sum(len(r.rate0) for r in parts) < MIN_MOTION_SAMPLES:
         raise CalibrationError(f"not enough elbow motion to find the elbow axis: {MOVE_ELBOW}")
-    w_u, v_l, u_t, q_use = w_u[use], v_l[use], u_t[use], q_ul[use]
-    dv_l, w_l = dv_l[use], w_l[use]
+
+    def cat(name: str) -> Array:
+        out: Array = np.concatenate([getattr(r, name) for r in parts])
+        return out
+
+    w_u, v_l, u_t, q_use = cat("w_u"), cat("v_l"), cat("u_t"), cat("q_ul")
+    dv_l, w_l, rate0 = cat("dv_l"), cat("w_l"), cat("rate0")
+    # Which parameter turns each sample about its vertical: φ (index 4) for the stretch
+    # from the pose, 6 + k for the k-th later one.
+    turn_index = np.concatenate(
+        [np.full(len(r.rate0), 4 if (fit_phi and i == 0) else 6 + i - int(fit_phi))
+         for i, r in enumerate(parts)]
+    )  # fmt: skip
+    n_par = 6 + len(rest)
+    free = np.ones(n_par, dtype=bool)
+    free[4] = fit_phi
     j1_0, j2_0 = unit(np.asarray(j1_init, float)), unit(np.asarray(j2_init, float))
     b1, b2 = tangent_basis(j1_0), tangent_basis(j2_0)
     n_corr = max(1, round(0.1 / dt))  # one independent sample per 0.1 s (as joint_axis)
@@ -259,26 +363,45 @@ def fit_hinge_heading(
     def forearm_axis(j2: Array, p: Array) -> Array:
         """R_UL(t; φ, τ)·j2 (N, 3), upper-sensor axes."""
         m = qt.rotate(q_use, j2 + float(p[5]) * np.cross(w_l, j2))
-        return _rotate_about(u_t, float(p[4]), m)
+        return _rotate_about(u_t, p[turn_index], m)
 
     def plane_distance(p: Array) -> Array:
         j1, j2 = axes(p)
-        w_rel = _rotate_about(u_t, float(p[4]), v_l + float(p[5]) * dv_l) - w_u
+        w_rel = _rotate_about(u_t, p[turn_index], v_l + float(p[5]) * dv_l) - w_u
         m = forearm_axis(j2, p)
         n = np.cross(j1, m)
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
         out: Array = np.einsum("ni,ni->n", w_rel, n)
         return out
 
+    x = np.zeros(n_par)
+    for k in range(len(rest)):  # each later stretch's turn: start from the best of a grid
+        sel = turn_index == 6 + k
+        costs = []
+        for psi in _PSI_GRID:
+            x[6 + k] = psi
+            a = np.abs(plane_distance(x)[sel])
+            costs.append(
+                float(
+                    np.sum(
+                        np.where(
+                            a <= huber_rad_s, 0.5 * a**2, huber_rad_s * (a - 0.5 * huber_rad_s)
+                        )
+                    )
+                )
+            )
+        x[6 + k] = _PSI_GRID[int(np.argmin(costs))]
+    scale = np.concatenate([X_SCALE, np.full(len(rest), 0.1)])[free]
     sqrt_w = np.ones(len(w_u))
-    x = np.zeros(6)
     for _ in range(3):  # Huber by iteratively reweighted least squares
 
-        def residuals(p: Array, sw: Array = sqrt_w) -> Array:
+        def residuals(q: Array, sw: Array = sqrt_w) -> Array:
+            p = x.copy()
+            p[free] = q
             return np.concatenate([sw * plane_distance(p), prior_w * p[2:4]])
 
-        sol = least_squares(residuals, x, x_scale=X_SCALE)
-        x = sol.x
+        sol = least_squares(residuals, x[free], x_scale=scale)
+        x[free] = sol.x
         a = np.abs(plane_distance(x))
         sqrt_w = np.sqrt(np.where(a <= huber_rad_s, 1.0, huber_rad_s / np.maximum(a, 1e-12)))
     j1, j2 = axes(x)
@@ -287,13 +410,18 @@ def fit_hinge_heading(
     # The residuals of smooth movement stay correlated over about a second (model and
     # drift errors, not sensor noise): one independent sample per COVARIANCE_CORR_S.
     n_cov = max(1, round(COVARIANCE_CORR_S / dt))
-    sigma2 = n_cov * float(np.sum(e**2)) / max(len(e) - 6, 1)
+    sigma2 = n_cov * float(np.sum(e**2)) / max(len(e) - int(free.sum()), 1)
+    cov = np.full((6, 6), np.inf)
     try:
-        cov = sigma2 * np.linalg.inv(jac.T @ jac)
+        full = sigma2 * np.linalg.inv(jac.T @ jac)
+        idx = np.flatnonzero(free[:6])
+        cov[np.ix_(idx, idx)] = full[: len(idx), : len(idx)]
+        if not fit_phi:
+            cov[4, :] = cov[:, 4] = 0.0
+            cov[4, 4] = np.inf
     except np.linalg.LinAlgError:
-        cov = np.full((6, 6), np.inf)
-    phi = float(x[4])
-    w_rel = _rotate_about(u_t, phi, v_l + float(x[5]) * dv_l) - w_u
+        pass
+    w_rel = _rotate_about(u_t, x[turn_index], v_l + float(x[5]) * dv_l) - w_u
     j2_up = forearm_axis(j2, x)
     flex_rate, _ = joint_rates(w_rel, j1, j2_up)
     # Only the samples with motion are kept, so the integrated angle is a lower bound of
@@ -302,13 +430,15 @@ def fit_hinge_heading(
     return HingeHeadingFit(
         j1_upper=j1,
         j2_lower=j2,
-        phi_rad=phi,
+        phi_rad=float(x[4]),
         lag_s=float(x[5]),
         cov=cov,
         residual_rms_rad_s=float(np.sqrt(np.mean(e**2))),
-        signal_rms_rad_s=float(np.sqrt(np.mean(rate0[use] ** 2))),
+        signal_rms_rad_s=float(np.sqrt(np.mean(rate0**2))),
         flexion_range_deg=float(np.degrees(np.ptp(flex))),
-        n=int(np.count_nonzero(use)),
+        n=len(e),
+        stretches=len(parts),
+        phi_fitted=fit_phi,
     )
 
 
@@ -348,17 +478,123 @@ def turn_headings(
     )
 
 
-def _first_gap_after(grid: CommonGrid, k: int) -> int:
-    """Index of the first row at or after ``k`` in a gap or with a non-finite reading
-    (len(grid.t) when none): the relative turn cannot be integrated across it."""
-    bad = ~np.isfinite(grid.gyr[UPPER][k:]).all(axis=1) | ~np.isfinite(grid.gyr[LOWER][k:]).all(
-        axis=1
-    )
-    bad |= ~np.isfinite(grid.acc[UPPER][k:]).all(axis=1)
+def _bad_rows(grid: CommonGrid, k: int = 0) -> NDArray[np.bool_]:
+    """Rows from ``k`` on in a gap or with a non-finite reading: the relative turn cannot
+    be integrated across them."""
+    bad: NDArray[np.bool_] = np.zeros(len(grid.t) - k, dtype=bool)
+    for s in SENSORS:
+        bad |= ~np.isfinite(grid.gyr[s][k:]).all(axis=1)
+        bad |= ~np.isfinite(grid.acc[s][k:]).all(axis=1)
     if grid.in_gap is not None:
         bad |= grid.in_gap[k:]
-    hits = np.flatnonzero(bad)
+    return bad
+
+
+def _first_gap_after(grid: CommonGrid, k: int) -> int:
+    """Index of the first bad row (:func:`_bad_rows`) at or after ``k`` (len(grid.t) when
+    none)."""
+    hits = np.flatnonzero(_bad_rows(grid, k))
     return k + int(hits[0]) if hits.size else len(grid.t)
+
+
+def _sensor_bad_rows(grid: CommonGrid, sensor: str, k: int = 0) -> NDArray[np.bool_]:
+    """Rows from ``k`` on where ``sensor`` alone is in a gap or has a non-finite reading
+    (both sensors' gaps when the grid does not tell them apart)."""
+    gap = grid.sensor_gap.get(sensor, grid.in_gap)
+    bad = np.zeros(len(grid.t) - k, dtype=bool)
+    bad |= ~np.isfinite(grid.gyr[sensor][k:]).all(axis=1)
+    bad |= ~np.isfinite(grid.acc[sensor][k:]).all(axis=1)
+    if gap is not None:
+        bad |= gap[k:]
+    return bad
+
+
+#: One sensor's gap from the pose on is bridged when at most this long (s) and the elbow
+#: is still (relative rate below ``MIN_RELATIVE_RATE_RAD_S``) over ``BRIDGE_CHECK_S`` before
+#: and after it: a calibration swing or a rest keeps the arm's shape across it.
+MAX_BRIDGE_S = 0.5
+BRIDGE_CHECK_S = 0.3
+
+
+def _relative_rate(w_u: Array, w_l: Array, q_ul0: Array, dt: float) -> tuple[Array, Array]:
+    """(|ω_rel| (N,) rad/s of the smoothed rates, q_UL (N, 4)) from ``q_ul0`` on."""
+    q = relative_orientation(w_u, w_l, dt, q_ul0)
+    n = max(1, round(0.1 / dt))
+    rel = qt.rotate(q, moving_average(w_l, n)) - moving_average(w_u, n)
+    return np.linalg.norm(rel, axis=1), q
+
+
+def bridge_still_elbow_gaps(
+    grid: CommonGrid, a: int, k_stop: int, w_u: Array, w_l: Array, q_ul0: Array
+) -> int:
+    """The end (grid row) of the stretch from row ``a`` (in the pose, relative orientation
+    ``q_ul0``) that can be integrated: the first row of a gap not bridged (``k_stop`` when
+    none). ``w_u`` / ``w_l`` (k_stop − a, 3) the bias-corrected rates of rows ``a:k_stop``,
+    changed in place: in a bridged gap the missing sensor's rows get the other's rates turned
+    by the relative orientation (the arm held its shape). A gap is bridged when only one
+    sensor is missing, for at most ``MAX_BRIDGE_S``, with ``BRIDGE_CHECK_S`` of both sensors'
+    samples on each side and the elbow still there; after the gap that is checked with the
+    relative orientation held across it, so a turn of the elbow inside the gap shows as
+    relative rate once the arm moves."""
+    dt = grid.dt
+    n = k_stop - a
+    bad = {s: _sensor_bad_rows(grid, s, a)[:n] for s in SENSORS}
+    either = bad[UPPER] | bad[LOWER]
+    nb = max(2, round(BRIDGE_CHECK_S / dt))
+    pos, q, k = 0, np.asarray(q_ul0, dtype=np.float64), 0
+    while True:
+        hits = np.flatnonzero(either[k:])
+        if hits.size == 0:
+            return k_stop
+        g0 = k + int(hits[0])
+        after = np.flatnonzero(~either[g0:])
+        g1 = g0 + int(after[0]) if after.size else n
+        missing = [s for s in SENSORS if bad[s][g0:g1].any()]
+        if (
+            len(missing) != 1
+            or (g1 - g0) * dt > MAX_BRIDGE_S
+            or g0 - nb < pos
+            or g1 + nb > n
+            or either[g1 : g1 + nb].any()
+        ):
+            return a + g0
+        rate, q_piece = _relative_rate(w_u[pos : g0 + 1], w_l[pos : g0 + 1], q, dt)
+        q = q_piece[-1]
+        if float(rate[-nb:].max()) >= MIN_RELATIVE_RATE_RAD_S:
+            return a + g0
+        if missing[0] == LOWER:
+            w_l[g0:g1] = qt.rotate(qt.conjugate(q), w_u[g0:g1])
+        else:
+            w_u[g0:g1] = qt.rotate(q, w_l[g0:g1])
+        rate, q_piece = _relative_rate(w_u[g0 : g1 + nb], w_l[g0 : g1 + nb], q, dt)
+        if float(rate[g1 - g0 :].max()) >= MIN_RELATIVE_RATE_RAD_S:
+            return a + g0
+        pos, q, k = g0, q, g1
+
+
+#: A stretch between radio gaps joins the fit from this long on (s): its anchor averages the
+#: accelerometers over it (:func:`segment_anchor`).
+MIN_STRETCH_S = 3.0
+
+
+def later_stretches(
+    grid: CommonGrid, k_from: int, k_stop: int, bias: dict[str, Array]
+) -> list[HingeSegment]:
+    """The gap-free stretches of at least ``MIN_STRETCH_S`` in rows ``k_from:k_stop``, each
+    with its anchor from the accelerometers; ``bias`` each sensor's gyro bias (3,) rad/s."""
+    if k_stop <= k_from:
+        return []
+    good = ~_bad_rows(grid, k_from)[: k_stop - k_from]
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], good.astype(np.int8), [0]])))
+    out = []
+    for a, b in zip(edges[::2] + k_from, edges[1::2] + k_from, strict=True):
+        if (b - a) * grid.dt < MIN_STRETCH_S:
+            continue
+        w_u = grid.gyr[UPPER][a:b] - bias[UPPER]
+        w_l = grid.gyr[LOWER][a:b] - bias[LOWER]
+        q0, up = segment_anchor(w_u, w_l, grid.acc[UPPER][a:b], grid.acc[LOWER][a:b], grid.dt)
+        out.append(HingeSegment(w_u, w_l, q0, up))
+    return out
 
 
 def _anchor(
@@ -386,16 +622,14 @@ def _anchor(
 
 def _last_bad_before(grid: CommonGrid, b: int) -> int:
     """One past the last bad row (gap or non-finite) before ``b`` (0 when none)."""
-    k = 0
-    while True:
-        nxt = _first_gap_after(grid, k)
-        if nxt >= b:
-            return k
-        k = nxt + 1
+    hits = np.flatnonzero(_bad_rows(grid)[:b])
+    return int(hits[-1]) + 1 if hits.size else 0
 
 
 #: The check on the upper heading's precision (``elbow_axis_checks``).
 UPPER_PRECISION_CHECK = "elbow_axis_precision"
+#: The check on the relative heading φ's precision.
+RELATIVE_PRECISION_CHECK = "relative_heading_precision"
 
 
 def refine_aligned_on_grid(
@@ -416,29 +650,38 @@ def refine_aligned_on_grid(
     if anchor is None:
         return calibration, report
     a, b = anchor
-    k_end = min(_first_gap_after(grid, a), b + round(max_fit_s / grid.dt))
+    k_stop = min(len(grid.t), b + round(max_fit_s / grid.dt))
+    k_end = min(_first_gap_after(grid, a), k_stop)
     if k_end <= b:  # a gap or a bad sample within the rest itself: start from a later one
         a = max(a, _last_bad_before(grid, b))
-        k_end = min(_first_gap_after(grid, b), b + round(max_fit_s / grid.dt))
+        k_end = min(_first_gap_after(grid, b), k_stop)
         if b - a < 2:
             msg = "The rest in the still pose has a radio gap or bad samples."
             add(QualityCheck("elbow_anchor", False, 0.0, lim.min_anchor_s, "s", msg))
             return calibration, report
     bias = {s: grid.gyr[s][a:b].mean(axis=0) for s in SENSORS}
-    w_u = grid.gyr[UPPER][a:k_end] - bias[UPPER]
-    w_l = grid.gyr[LOWER][a:k_end] - bias[LOWER]
+    w_u = grid.gyr[UPPER][a:k_stop] - bias[UPPER]
+    w_l = grid.gyr[LOWER][a:k_stop] - bias[LOWER]
     s2s_u, s2s_l = calibration.upper_sensor_to_segment, calibration.lower_sensor_to_segment
     q_ul0, up_u = _anchor(calibration, w_u[: b - a], w_l[: b - a], grid.acc[UPPER][a:b], grid.dt)
+    # One sensor's short gaps while the elbow holds still (the swing, rests) do not end the
+    # stretch from the pose, where φ is seen: the arm keeps its shape across them.
+    k_end = bridge_still_elbow_gaps(grid, a, k_stop, w_u, w_l, q_ul0)
+    w_u, w_l = w_u[: k_end - a], w_l[: k_end - a]
     j1_init = qt.rotate(qt.conjugate(s2s_u), _Y)
     j2_init = qt.rotate(qt.conjugate(s2s_l), _Z)
+    # Past a radio gap the gyros cannot be integrated on: the stretches after it join the
+    # fit with their own heading turn (they pin down the axes and τ; φ comes from the
+    # stretch from the pose). On realistic sessions with outages the first gap came before
+    # the free movement, and a fit ending there refused.
+    later = later_stretches(grid, k_end, k_stop, bias)
     try:
-        fit = fit_hinge_heading(w_u, w_l, q_ul0, up_u, grid.dt, j1_init, j2_init)
+        fit = fit_hinge_heading(w_u, w_l, q_ul0, up_u, grid.dt, j1_init, j2_init, later=later)
     except (CalibrationError, np.linalg.LinAlgError, ValueError) as exc:
-        gap = " before the first radio gap" if k_end < len(grid.t) else ""
         add(
             QualityCheck(
                 "elbow_flexion_range", False, 0.0, lim.min_flexion_range_deg, "deg",
-                f"Not enough elbow motion{gap} to refine the headings ({exc}).",
+                f"Not enough elbow motion to refine the headings ({exc}).",
             )
         )  # fmt: skip
         return calibration, report
@@ -449,10 +692,15 @@ def refine_aligned_on_grid(
     report.axis_tilt_deg = tilt
     report.relative_heading_deg = math.degrees(fit.phi_rad)
     report.relative_std_deg = math.degrees(math.sqrt(max(float(fit.cov[4, 4]), 0.0)))
+    if fit.phi_fitted:
+        why = (f"(±{report.relative_std_deg:.1f}°): {MOVE_ELBOW} with the arm raised in "
+               "different directions.")  # fmt: skip
+    else:
+        why = (f"(the elbow hardly moved before the first radio gap): {MOVE_ELBOW} with the "
+               "arm raised in different directions, right after the still pose.")  # fmt: skip
     relative_precision = at_most(
-        "relative_heading_precision", report.relative_std_deg, lim.max_relative_std_deg, "deg",
-        f"The forearm sensor's heading is not pinned down (±{report.relative_std_deg:.1f}°):"
-        f" {MOVE_ELBOW} with the arm raised in different directions.",
+        RELATIVE_PRECISION_CHECK, report.relative_std_deg, lim.max_relative_std_deg, "deg",
+        f"The forearm sensor's heading is not pinned down {why}",
     )  # fmt: skip
     for check in elbow_axis_checks(
         lim,
@@ -477,11 +725,13 @@ def refine_aligned_on_grid(
     # check, is still used (a file's refinement is not retried; live, the report is not ok
     # and the refiner waits for more elbow motion): on realistic sessions dropping it had
     # cost up to 2.7° RMS of pronation. φ is not: with the elbow axis loose its standard error
-    # is optimistic (3.5 ± 0.4° found on a session without strap errors).
+    # is optimistic (3.5 ± 0.4° found on a session without strap errors). When φ alone is
+    # not pinned down (little elbow motion before the first radio gap), δ and τ are used.
     failed = {c.name for c in report.checks.checks if not c.passed and c.severity == "error"}
-    if failed - {UPPER_PRECISION_CHECK}:
+    if failed - {UPPER_PRECISION_CHECK, RELATIVE_PRECISION_CHECK}:
         return calibration, report
-    upper_pinned = not failed
+    upper_pinned = UPPER_PRECISION_CHECK not in failed
+    relative_pinned = not failed
     report.lower_time_offset_s = fit.lag_s
     report.lower_time_offset_std_s = math.sqrt(max(float(fit.cov[5, 5]), 0.0))
     # The grid holds the raw stamps, so τ replaces the calibration's offset (0 from the
@@ -497,7 +747,7 @@ def refine_aligned_on_grid(
     floor = math.radians(lim.min_correction_deg)
     delta_used = delta if upper_pinned and abs(delta) >= max(floor, k * std) else 0.0
     phi_std = math.sqrt(max(float(fit.cov[4, 4]), 0.0))
-    pinned = upper_pinned and abs(fit.phi_rad) >= max(floor, k * phi_std)
+    pinned = relative_pinned and abs(fit.phi_rad) >= max(floor, k * phi_std)
     phi_used = fit.phi_rad if pinned else 0.0
     report.applied = (delta_used != 0.0, phi_used != 0.0)
     if delta_used == 0.0 and phi_used == 0.0:

@@ -17,6 +17,8 @@ All functions broadcast over leading dimensions and use float64.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -205,6 +207,20 @@ def from_axis_angle(axis: ArrayLike, angle_rad: ArrayLike) -> Array:
     ax = ax / np.linalg.norm(ax)
     ang = np.asarray(angle_rad, dtype=np.float64)[..., None]
     return np.concatenate([np.cos(ang / 2), np.sin(ang / 2) * ax], axis=-1)
+
+
+def shortest_arc(a: ArrayLike, b: ArrayLike) -> Array:
+    """The unit quaternion (4,) of the least rotation taking direction ``a`` (3,) onto ``b``
+    (3,); the identity when they are parallel (antiparallel: undefined, also the identity)."""
+    u = np.asarray(a, dtype=np.float64)
+    v = np.asarray(b, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    v = v / np.linalg.norm(v)
+    axis = np.cross(u, v)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return IDENTITY.copy()
+    return from_axis_angle(axis / s, math.atan2(s, float(u @ v)))
 
 
 def angle_between(p: ArrayLike, q: ArrayLike) -> Array:

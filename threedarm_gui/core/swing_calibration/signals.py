@@ -6,7 +6,7 @@ calibration compares them sample by sample, so both are put on one uniform grid 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +31,8 @@ class CommonGrid:
     ``t`` (N,) s; ``dt`` s; ``acc[sensor]`` (N, 3) m/s², ``gyr[sensor]`` (N, 3) rad/s,
     ``mag[sensor]`` (N, 3) µT, all in that sensor's axes; ``in_gap`` (N,) True where either
     sensor had no sample for more than ``GAP_SAMPLES`` grid steps (the values there are
-    interpolated across the hole: fits leave them out).
+    interpolated across the hole: fits leave them out), ``sensor_gap[sensor]`` (N,) the same
+    for each sensor alone (empty when not known).
     """
 
     t: Array
@@ -40,6 +41,7 @@ class CommonGrid:
     gyr: dict[str, Array]
     mag: dict[str, Array]
     in_gap: NDArray[np.bool_] | None = None
+    sensor_gap: dict[str, NDArray[np.bool_]] = field(default_factory=dict)
 
     def usable(self, rows: slice) -> NDArray[np.bool_]:
         """True for the rows of ``rows`` not in a gap."""
@@ -101,8 +103,9 @@ def resample_streams(streams: dict[str, SensorStream], *, with_mag: bool = True)
     acc = {k: _interp(t, streams[k].t, streams[k].acc) for k in SENSORS}
     gyr = {k: _interp(t, streams[k].t, streams[k].gyr) for k in SENSORS}
     mag = {k: _interp(t, streams[k].t, streams[k].mag) for k in SENSORS} if with_mag else {}
-    gap = _gap_mask(t, up.t, dt) | _gap_mask(t, lo.t, dt)
-    return CommonGrid(t=t, dt=dt, acc=acc, gyr=gyr, mag=mag, in_gap=gap)
+    own = {k: _gap_mask(t, streams[k].t, dt) for k in SENSORS}
+    gap = own[UPPER] | own[LOWER]
+    return CommonGrid(t=t, dt=dt, acc=acc, gyr=gyr, mag=mag, in_gap=gap, sensor_gap=own)
 
 
 def odd_window(seconds: float, dt: float, minimum: int = 3) -> int:
