@@ -168,6 +168,10 @@ class ArmEkfParams:
     #: error and the other segment the error it gathered without the elbow constraint.
     settle_variance_ratio: float = 4.0
     settle_max_s: float = 5.0
+    #: While a segment settles after a heading fix its inclination comes from the gravity
+    #: direction alone (the heading keeps the fix's uncertainty); otherwise from TRIAD with
+    #: the predicted field, which also keeps the heading's variance small.
+    settle_tilt_from_gravity: bool = True
 
     def vector(self, rate_hz: float) -> Array:
         """The flat parameter vector the kernel reads."""
@@ -209,6 +213,7 @@ class ArmEkfParams:
         v[Param.REACQ_WINDOW_S] = self.reacquire_window_s
         v[Param.SETTLE_RATIO] = self.settle_variance_ratio
         v[Param.SETTLE_MAX_S] = self.settle_max_s
+        v[Param.SETTLE_GRAVITY] = float(self.settle_tilt_from_gravity)
         return v
 
 
@@ -880,7 +885,15 @@ def _triad_updates(
             aux[Aux.MAG_USED + k] = 0.0
             _gravity_update(x, p, aux, params, k, f, inflate)
         else:
-            _inclination_update(x, p, aux, params, k, f, m, inflate)
+            if params[Param.SETTLE_GRAVITY] > 0.5 and aux[Aux.SINCE_FIX + k] >= 0.0:
+                # Settling after a fix: TRIAD's full quaternion with the predicted field
+                # has the predicted heading, and its small noise on all four components
+                # would shrink the restarted heading's variance at once, pinning a fix
+                # degrees off (one realistic session: the forearm 10° off for 40 s) where
+                # the elbow constraint and the field should pull it back.
+                _gravity_update(x, p, aux, params, k, f, inflate)
+            else:
+                _inclination_update(x, p, aux, params, k, f, m, inflate)
             _heading_update(x, p, aux, calib, params, k, f, m, inflate)
 
 

@@ -75,6 +75,7 @@ class Param(Blocks):
     REACQ_WINDOW_S = 1  # s, shortest averaging window of a heading fix after a coast
     SETTLE_RATIO = 1  # settled once the orientation variance is back within this × before
     SETTLE_MAX_S = 1  # s, longest a segment is marked settling after its fix
+    SETTLE_GRAVITY = 1  # flag: while settling after a fix, the inclination from gravity alone
 
 
 N_PARAMS = total(Param)
