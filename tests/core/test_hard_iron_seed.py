@@ -76,13 +76,19 @@ def test_the_file_path_seeds_the_calibration_and_the_sidecar_keeps_it(session) -
     assert hard_iron_seeded_config(session.streams, TrackerConfig(filter="vqf")).calibration is None
 
 
-def test_an_early_outage_restarts_the_heading_with_the_seeded_hard_iron(session) -> None:
+@pytest.mark.parametrize("settle_from_gravity", [False, True])
+def test_an_early_outage_restarts_the_heading_with_the_seeded_hard_iron(
+    session, settle_from_gravity: bool
+) -> None:
     """The forearm sensor drops out at the start of the movement, before the tracker's own
     sphere fit has a solution: without the seed the restart finds a field that fails its
-    gates, keeps the coasted heading and stays degrees off for many seconds."""
+    gates and keeps the coasted heading. With the inclination from TRIAD while it settles
+    (``settle_tilt_from_gravity`` off) it then stays degrees off for many seconds; from
+    gravity alone the elbow constraint pulls it back, with or without the seed."""
     streams = dict(session.streams)
     streams["lower"] = cut(streams["lower"], 11.0, 12.5)
-    raw = aligned_config(streams)
+    ekf = dataclasses.replace(PARAMS, settle_tilt_from_gravity=settle_from_gravity)
+    raw = dataclasses.replace(aligned_config(streams), ekf=ekf)
     seeded = hard_iron_seeded_config(streams, raw)
     assert seeded.calibration.hard_iron_lower_uT is not None
     errs = []
@@ -92,4 +98,7 @@ def test_an_early_outage_restarts_the_heading_with_the_seeded_hard_iron(session)
         truth = session.truth.at(out.t[sel])
         dot = np.abs(np.sum(out.q_lower[sel] * truth.q_lower_gb, axis=1))
         errs.append(float(np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0))).mean()))
-    assert errs[1] < 2.0 and errs[0] > 3.0 * errs[1], errs
+    if settle_from_gravity:
+        assert max(errs) < 1.0, errs
+    else:
+        assert errs[1] < 2.0 and errs[0] > 3.0 * errs[1], errs

@@ -663,6 +663,7 @@ def _initialise(
         aux[Aux.SINCE_GYRO + k] = 0.0
         aux[Aux.SINCE_COAST + k] = math.inf
         aux[Aux.SINCE_FIX + k] = -1.0  # not settling
+        aux[Aux.TILT_T + k] = -1.0
     aux[Aux.INIT] = 1.0
 
 
@@ -885,7 +886,7 @@ def _triad_updates(
             aux[Aux.MAG_USED + k] = 0.0
             _gravity_update(x, p, aux, params, k, f, inflate)
         else:
-            if params[Param.SETTLE_GRAVITY] > 0.5 and aux[Aux.SINCE_FIX + k] >= 0.0:
+            if params[Param.SETTLE_GRAVITY] > 0.5 and aux[Aux.TILT_T + k] >= 0.0:
                 # Settling after a fix: TRIAD's full quaternion with the predicted field
                 # has the predicted heading, and its small noise on all four components
                 # would shrink the restarted heading's variance at once, pinning a fix
@@ -1001,6 +1002,8 @@ def _reacquire(
             p[o + i, o + j] = v * ((1.0 if i == j else 0.0) - z[i] * z[j])
     aux[Aux.HEADING_LOST + k] = 0.0
     aux[Aux.SINCE_FIX + k] = 0.0
+    aux[Aux.FIX_VAR + k] = 3.0 * v  # the trace of the block just set
+    aux[Aux.TILT_T + k] = 0.0
 
 
 @_inline
@@ -1010,11 +1013,21 @@ def _settling(p: Array, aux: Array, params: Array, k: int, dt: float) -> bool:
     variance is remembered as the level to come back to after the next coast."""
     o = _seg(k)
     var = p[o, o] + p[o + 1, o + 1] + p[o + 2, o + 2] + p[o + 3, o + 3]
+    if aux[Aux.TILT_T + k] >= 0.0:
+        tilt_t = aux[Aux.TILT_T + k] + dt
+        aux[Aux.TILT_T + k] = tilt_t if tilt_t < params[Param.SETTLE_MAX_S] else -1.0
     since = aux[Aux.SINCE_FIX + k]
     if since >= 0.0:
         since += dt
-        if since < params[Param.SETTLE_MAX_S] and var > (
-            params[Param.SETTLE_RATIO] * aux[Aux.SETTLE_REF + k]
+        ratio = params[Param.SETTLE_RATIO]
+        # With the inclination from gravity alone while settling, the heading keeps an honest
+        # variance, above the level the TRIAD inclination updates held it at before the
+        # coast: settled also once the fix's own uncertainty has come down by the ratio.
+        fix_down = params[Param.SETTLE_GRAVITY] > 0.5 and var <= aux[Aux.FIX_VAR + k] / ratio
+        if (
+            since < params[Param.SETTLE_MAX_S]
+            and not fix_down
+            and var > (ratio * aux[Aux.SETTLE_REF + k])
         ):
             aux[Aux.SINCE_FIX + k] = since
             return True

@@ -143,6 +143,8 @@ class Aux(Blocks):
     # Settling after the fix: the orientation variance (trace of the segment's block of P)
     # of the last normal step, and the time since the fix (negative: not settling).
     SETTLE_REF = 2
+    FIX_VAR = 2  # orientation variance (trace) right after the last heading fix, U and L
+    TILT_T = 2  # s since the fix while the inclination comes from gravity alone (< 0: not)
     SINCE_FIX = 2
     GATE_NORM = 2  # the calibration's field gates once the hard iron is known (0: none)
     GATE_DIP = 2
