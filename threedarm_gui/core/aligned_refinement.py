@@ -105,6 +105,7 @@ from threedarm_gui.core.swing_calibration.elbow_refinement import (
     nearest_pose_rest,
     turn_heading,
 )
+from threedarm_gui.core.swing_calibration.gap_bridge import bad_rows, bridge_still_elbow_gaps
 from threedarm_gui.core.swing_calibration.joint_axis import (
     J2_PRIOR_RAD,
     MIN_RELATIVE_RATE_RAD_S,
@@ -478,98 +479,11 @@ def turn_headings(
     )
 
 
-def _bad_rows(grid: CommonGrid, k: int = 0) -> NDArray[np.bool_]:
-    """Rows from ``k`` on in a gap or with a non-finite reading: the relative turn cannot
-    be integrated across them."""
-    bad: NDArray[np.bool_] = np.zeros(len(grid.t) - k, dtype=bool)
-    for s in SENSORS:
-        bad |= ~np.isfinite(grid.gyr[s][k:]).all(axis=1)
-        bad |= ~np.isfinite(grid.acc[s][k:]).all(axis=1)
-    if grid.in_gap is not None:
-        bad |= grid.in_gap[k:]
-    return bad
-
-
 def _first_gap_after(grid: CommonGrid, k: int) -> int:
     """Index of the first bad row (:func:`_bad_rows`) at or after ``k`` (len(grid.t) when
     none)."""
-    hits = np.flatnonzero(_bad_rows(grid, k))
+    hits = np.flatnonzero(bad_rows(grid, k))
     return k + int(hits[0]) if hits.size else len(grid.t)
-
-
-def _sensor_bad_rows(grid: CommonGrid, sensor: str, k: int = 0) -> NDArray[np.bool_]:
-    """Rows from ``k`` on where ``sensor`` alone is in a gap or has a non-finite reading
-    (both sensors' gaps when the grid does not tell them apart)."""
-    gap = grid.sensor_gap.get(sensor, grid.in_gap)
-    bad = np.zeros(len(grid.t) - k, dtype=bool)
-    bad |= ~np.isfinite(grid.gyr[sensor][k:]).all(axis=1)
-    bad |= ~np.isfinite(grid.acc[sensor][k:]).all(axis=1)
-    if gap is not None:
-        bad |= gap[k:]
-    return bad
-
-
-#: One sensor's gap from the pose on is bridged when at most this long (s) and the elbow
-#: is still (relative rate below ``MIN_RELATIVE_RATE_RAD_S``) over ``BRIDGE_CHECK_S`` before
-#: and after it: a calibration swing or a rest keeps the arm's shape across it.
-MAX_BRIDGE_S = 0.5
-BRIDGE_CHECK_S = 0.3
-
-
-def _relative_rate(w_u: Array, w_l: Array, q_ul0: Array, dt: float) -> tuple[Array, Array]:
-    """(|ω_rel| (N,) rad/s of the smoothed rates, q_UL (N, 4)) from ``q_ul0`` on."""
-    q = relative_orientation(w_u, w_l, dt, q_ul0)
-    n = max(1, round(0.1 / dt))
-    rel = qt.rotate(q, moving_average(w_l, n)) - moving_average(w_u, n)
-    return np.linalg.norm(rel, axis=1), q
-
-
-def bridge_still_elbow_gaps(
-    grid: CommonGrid, a: int, k_stop: int, w_u: Array, w_l: Array, q_ul0: Array
-) -> int:
-    """The end (grid row) of the stretch from row ``a`` (in the pose, relative orientation
-    ``q_ul0``) that can be integrated: the first row of a gap not bridged (``k_stop`` when
-    none). ``w_u`` / ``w_l`` (k_stop − a, 3) the bias-corrected rates of rows ``a:k_stop``,
-    changed in place: in a bridged gap the missing sensor's rows get the other's rates turned
-    by the relative orientation (the arm held its shape). A gap is bridged when only one
-    sensor is missing, for at most ``MAX_BRIDGE_S``, with ``BRIDGE_CHECK_S`` of both sensors'
-    samples on each side and the elbow still there; after the gap that is checked with the
-    relative orientation held across it, so a turn of the elbow inside the gap shows as
-    relative rate once the arm moves."""
-    dt = grid.dt
-    n = k_stop - a
-    bad = {s: _sensor_bad_rows(grid, s, a)[:n] for s in SENSORS}
-    either = bad[UPPER] | bad[LOWER]
-    nb = max(2, round(BRIDGE_CHECK_S / dt))
-    pos, q, k = 0, np.asarray(q_ul0, dtype=np.float64), 0
-    while True:
-        hits = np.flatnonzero(either[k:])
-        if hits.size == 0:
-            return k_stop
-        g0 = k + int(hits[0])
-        after = np.flatnonzero(~either[g0:])
-        g1 = g0 + int(after[0]) if after.size else n
-        missing = [s for s in SENSORS if bad[s][g0:g1].any()]
-        if (
-            len(missing) != 1
-            or (g1 - g0) * dt > MAX_BRIDGE_S
-            or g0 - nb < pos
-            or g1 + nb > n
-            or either[g1 : g1 + nb].any()
-        ):
-            return a + g0
-        rate, q_piece = _relative_rate(w_u[pos : g0 + 1], w_l[pos : g0 + 1], q, dt)
-        q = q_piece[-1]
-        if float(rate[-nb:].max()) >= MIN_RELATIVE_RATE_RAD_S:
-            return a + g0
-        if missing[0] == LOWER:
-            w_l[g0:g1] = qt.rotate(qt.conjugate(q), w_u[g0:g1])
-        else:
-            w_u[g0:g1] = qt.rotate(q, w_l[g0:g1])
-        rate, q_piece = _relative_rate(w_u[g0 : g1 + nb], w_l[g0 : g1 + nb], q, dt)
-        if float(rate[g1 - g0 :].max()) >= MIN_RELATIVE_RATE_RAD_S:
-            return a + g0
-        pos, q, k = g0, q, g1
 
 
 #: A stretch between radio gaps joins the fit from this long on (s): its anchor averages the
@@ -584,7 +498,7 @@ def later_stretches(
     with its anchor from the accelerometers; ``bias`` each sensor's gyro bias (3,) rad/s."""
     if k_stop <= k_from:
         return []
-    good = ~_bad_rows(grid, k_from)[: k_stop - k_from]
+    good = ~bad_rows(grid, k_from)[: k_stop - k_from]
     edges = np.flatnonzero(np.diff(np.concatenate([[0], good.astype(np.int8), [0]])))
     out = []
     for a, b in zip(edges[::2] + k_from, edges[1::2] + k_from, strict=True):
@@ -622,7 +536,7 @@ def _anchor(
 
 def _last_bad_before(grid: CommonGrid, b: int) -> int:
     """One past the last bad row (gap or non-finite) before ``b`` (0 when none)."""
-    hits = np.flatnonzero(_bad_rows(grid)[:b])
+    hits = np.flatnonzero(bad_rows(grid)[:b])
     return int(hits[-1]) + 1 if hits.size else 0
 
 
