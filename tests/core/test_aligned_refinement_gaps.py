@@ -114,28 +114,3 @@ def test_both_sensors_gone_in_the_swing_still_give_the_clock_and_say_why_not_the
     truth = float(clocks["lower"](t)[0] - clocks["upper"](t)[0])
     assert report.lag_applied, report.lower_time_offset_std_s
     assert cal.lower_time_offset_s == pytest.approx(truth, abs=0.005)
-
-
-def test_the_swing_refinement_ends_at_a_gap_while_the_elbow_moves(session) -> None:
-    # The swing's elbow-axis fit integrates the relative orientation from the rest after the
-    # swing; across a gap in the free movement it had integrated the grid's interpolated
-    # values. Now it ends there: the same heading as from the session cut at the gap.
-    from threedarm_gui.core.swing_calibration import calibrate_swing
-    from threedarm_gui.core.swing_calibration.elbow_refinement import refine_with_elbow_axis
-
-    cfg, streams = session
-    result = calibrate_swing(streams, side=cfg.side)
-    assert result.ok and result.calibration is not None, result.reason
-    cal = result.calibration
-    t_from = 13.0  # the rest after this seed's swing
-    cut = _cut(streams, lower=[(45.0, 45.5)])
-    head = {n: s.until(45.0) for n, s in streams.items()}
-    _, with_gap = refine_with_elbow_axis(cal, cut, t_from)
-    _, until_gap = refine_with_elbow_axis(cal, head, t_from)
-    _, whole = refine_with_elbow_axis(cal, streams, t_from)
-    assert with_gap.fit is not None and until_gap.fit is not None and whole.fit is not None
-    assert abs(with_gap.fit.n - until_gap.fit.n) <= 3  # (the grids' ends differ by a row)
-    assert with_gap.fit.n < whole.fit.n - 500
-    assert with_gap.heading_correction_deg == pytest.approx(
-        until_gap.heading_correction_deg, abs=0.05
-    )

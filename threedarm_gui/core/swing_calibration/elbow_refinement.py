@@ -29,7 +29,6 @@ from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
 from threedarm_gui.core.sensor_clock import stream_on_upper_clock
-from threedarm_gui.core.swing_calibration.gap_bridge import bridge_still_elbow_gaps
 from threedarm_gui.core.swing_calibration.joint_axis import (
     JointAxisFit,
     fit_elbow_axes,
@@ -290,21 +289,18 @@ def refine_on_grid(
     k0 = (a + b) // 2
     w_u = grid.gyr[UPPER][k0:] - bias[UPPER]
     w_l = grid.gyr[LOWER][k0:] - bias[LOWER]
-    # The relative orientation cannot be integrated past a radio gap (the grid's values are
-    # interpolated across the hole, and a fit on what followed took that for the elbow's
-    # axis): it ends at the first gap that cannot be bridged.
-    k_end = bridge_still_elbow_gaps(grid, k0, len(grid.t), w_u, w_l, q_ul0)
-    w_u, w_l = w_u[: k_end - k0], w_l[: k_end - k0]
+    # The relative orientation is integrated across radio gaps on the grid's interpolated
+    # values. Ending the fit at the first gap it could not bridge (gap_bridge, as the
+    # aligned refinement does) was tried: on sessions with outages alone the swing wrist got
+    # worse (diagnostic seeds 201-210: 0.81 -> 0.89 cm), the short gaps' interpolation
+    # costing less than the data left out.
+    q_ul = relative_orientation(w_u, w_l, grid.dt, q_ul0)
     use = slice(max(k_from, b) - k0, None)
     j1_init = qt.rotate(qt.conjugate(calibration.upper_sensor_to_segment), _Y)
     j2_init = qt.rotate(qt.conjugate(calibration.lower_sensor_to_segment), _Z)
     try:
-        if k_end - max(k_from, b) < 2:
-            raise CalibrationError(f"no samples after the rest: {MOVE_ELBOW}")
-        q_ul = relative_orientation(w_u, w_l, grid.dt, q_ul0)
         fit = fit_elbow_axes(w_u[use], w_l[use], q_ul[use], grid.dt, j1_init, j2_init)
     except (CalibrationError, np.linalg.LinAlgError, ValueError) as exc:
-        gap = " before the first radio gap" if k_end < len(grid.t) else ""
         add(
             QualityCheck(
                 "elbow_flexion_range",
@@ -312,7 +308,7 @@ def refine_on_grid(
                 0.0,
                 lim.min_flexion_range_deg,
                 "deg",
-                f"Not enough elbow motion{gap} to refine the heading ({exc}): {MOVE_ELBOW}.",
+                f"Not enough elbow motion to refine the heading ({exc}): {MOVE_ELBOW}.",
             )
         )
         return calibration, report
