@@ -114,3 +114,9 @@ def test_both_sensors_gone_in_the_swing_still_give_the_clock_and_say_why_not_the
     truth = float(clocks["lower"](t)[0] - clocks["upper"](t)[0])
     assert report.lag_applied, report.lower_time_offset_std_s
     assert cal.lower_time_offset_s == pytest.approx(truth, abs=0.005)
+    # OUT.json's heading_refinement says so: no standard error for φ, the clock applied.
+    from threedarm_gui.core.calibration_session.report_json import refinement_to_json
+
+    d = refinement_to_json(report)
+    assert d["stretches"] == report.hinge_fit.stretches and d["relative_std_deg"] is None
+    assert d["applied"]["clock_offset"] is True and d["applied"]["relative_heading"] is False

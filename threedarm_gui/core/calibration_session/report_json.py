@@ -45,7 +45,8 @@ def checks_to_json(report: QualityReport) -> list[dict[str, Any]]:
 def refinement_to_json(report: ElbowAxisReport) -> dict[str, Any]:
     """The elbow refinement's report (angles in degrees, ``t_anchor_s`` in s); an aligned
     calibration's also has the forearm sensor's ``relative_heading_deg`` and its std, and
-    its clock offset ``lower_time_offset_ms`` (forearm stamp − upper stamp) with its std."""
+    its clock offset ``lower_time_offset_ms`` (forearm stamp − upper stamp) with its std, and
+    ``stretches``, the gap-free stretches its fit used (None: no fit)."""
     d: dict[str, Any] = {
         "ok": report.ok,
         "heading_correction_deg": finite_or_none(report.heading_correction_deg),
@@ -59,6 +60,8 @@ def refinement_to_json(report: ElbowAxisReport) -> dict[str, Any]:
         d["relative_std_deg"] = finite_or_none(report.relative_std_deg)
         d["lower_time_offset_ms"] = finite_or_none(1000.0 * report.lower_time_offset_s)
         d["lower_time_offset_std_ms"] = finite_or_none(1000.0 * report.lower_time_offset_std_s)
+        fit = report.hinge_fit
+        d["stretches"] = fit.stretches if fit is not None else None
         d["applied"] = {
             "heading": report.applied[0],
             "relative_heading": report.applied[1],
