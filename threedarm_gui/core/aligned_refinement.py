@@ -273,6 +273,12 @@ MIN_MOTION_SAMPLES = 50
 _PSI_GRID = np.radians(np.arange(0.0, 360.0, 15.0))
 
 
+def _huber_cost(e: Array, k: float) -> float:
+    """Σ ρ(e) of Huber's loss with threshold ``k`` (quadratic inside, linear outside)."""
+    a = np.abs(e)
+    return float(np.sum(np.where(a <= k, 0.5 * a**2, k * (a - 0.5 * k))))
+
+
 @dataclass
 class _Stretch:
     """One stretch's samples with elbow motion, ready for the residuals."""
@@ -381,16 +387,7 @@ def fit_hinge_heading(
         costs = []
         for psi in _PSI_GRID:
             x[6 + k] = psi
-            a = np.abs(plane_distance(x)[sel])
-            costs.append(
-                float(
-                    np.sum(
-                        np.where(
-                            a <= huber_rad_s, 0.5 * a**2, huber_rad_s * (a - 0.5 * huber_rad_s)
-                        )
-                    )
-                )
-            )
+            costs.append(_huber_cost(plane_distance(x)[sel], huber_rad_s))
         x[6 + k] = _PSI_GRID[int(np.argmin(costs))]
     scale = np.concatenate([X_SCALE, np.full(len(rest), 0.1)])[free]
     sqrt_w = np.ones(len(w_u))
@@ -480,8 +477,8 @@ def turn_headings(
 
 
 def _first_gap_after(grid: CommonGrid, k: int) -> int:
-    """Index of the first bad row (:func:`_bad_rows`) at or after ``k`` (len(grid.t) when
-    none)."""
+    """Index of the first bad row (:func:`~threedarm_gui.core.swing_calibration.gap_bridge.
+    bad_rows`) at or after ``k`` (len(grid.t) when none)."""
     hits = np.flatnonzero(bad_rows(grid, k))
     return k + int(hits[0]) if hits.size else len(grid.t)
 
@@ -684,7 +681,9 @@ def refine_aligned_heading(
     the upper arm changes direction. Returns the refined calibration and the report; when
     a check fails the calibration is returned unchanged and ``report.reason`` says why,
     except when only the upper heading is not pinned down (``UPPER_PRECISION_CHECK``): the
-    forearm's clock offset τ is then applied (by its own check), δ and φ not.
+    forearm's clock offset τ is then applied (by its own check), δ and φ not; and when only
+    φ is not (``RELATIVE_PRECISION_CHECK``, e.g. no elbow motion before the first radio gap):
+    δ and τ are applied by their own checks, φ not.
     """
     # The fit uses the rest in the pose nearest to t_from and at most MAX_FIT_S after it:
     # look for it in the session's start first (a shift's session would otherwise be

@@ -1,5 +1,6 @@
-"""One sensor's radio gaps bridged while the elbow holds still, for the fits that integrate
-both gyros from a pose (the aligned refinement's hinge fit, the swing's elbow-axis fit).
+"""One sensor's radio gaps bridged while the elbow holds still, for a fit that integrates
+both gyros from a pose (the aligned refinement's hinge fit; the swing's elbow-axis fit
+integrates across gaps on interpolated rates, which cost it less than stopping there).
 
 Over BLE a gap comes every few seconds, often in the calibration swing or the rest after it,
 before any elbow motion. The gyros cannot be integrated across a gap, but while the arm keeps
@@ -76,9 +77,8 @@ def bridge_still_elbow_gaps(
     by the relative orientation (the arm held its shape). A gap is bridged when only one
     sensor is missing, for at most ``MAX_BRIDGE_S``, with the elbow still over
     ``BRIDGE_CHECK_S`` of both sensors' samples after it and as much of that before it as the
-    stretch has; after the gap that is checked with the
-    relative orientation held across it, so a turn of the elbow inside the gap shows as
-    relative rate once the arm moves."""
+    stretch has; after the gap that is checked with the relative orientation held across it,
+    so a turn of the elbow inside the gap shows as relative rate once the arm moves."""
     dt = grid.dt
     n = k_stop - a
     bad = {s: sensor_bad_rows(grid, s, a)[:n] for s in SENSORS}
@@ -113,4 +113,4 @@ def bridge_still_elbow_gaps(
         rate, q_piece = _relative_rate(w_u[g0 : g1 + nb], w_l[g0 : g1 + nb], q, dt)
         if float(rate[g1 - g0 :].max()) >= MIN_RELATIVE_RATE_RAD_S:
             return a + g0
-        pos, q, k = g0, q, g1
+        pos, k = g0, g1  # q: the relative orientation at g0, held across the gap
