@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from tests.stream_cuts import cut
 from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.hard_iron_seed import first_hard_iron, hard_iron_seeded_config
@@ -25,11 +26,6 @@ PARAMS = ArmEkfParams()
 @pytest.fixture(scope="module")
 def session():
     return simulate(CFG)
-
-
-def cut(s: SensorStream, t0: float, t1: float) -> SensorStream:
-    k = (s.t < t0) | (s.t >= t1)
-    return SensorStream(s.t[k], s.acc[k], s.gyr[k], s.mag[k], {n: v[k] for n, v in s.extra.items()})
 
 
 def aligned_config(streams: dict[str, SensorStream]) -> TrackerConfig:

@@ -172,6 +172,15 @@ class ArmEkfParams:
     #: direction alone (the heading keeps the fix's uncertainty); otherwise from TRIAD with
     #: the predicted field, which also keeps the heading's variance small.
     settle_tilt_from_gravity: bool = True
+    #: A segment whose sensor is missing (after ``hold_rate_s``) turns with the other
+    #: segment instead of standing still in GB: the forearm with the upper arm (the
+    #: elbow's rates unknown, taken as zero), the upper arm with the part of the forearm's
+    #: rate the elbow cannot make and of the rest the share the shoulder had over the
+    #: recent movement (:func:`_shoulder_rate_from_forearm`);
+    #: with both missing, both stand still. An arm moves mostly at the shoulder: standing
+    #: still while the upper arm swung left a coasted forearm tens of cm off by the end of
+    #: a 1-2 s outage.
+    coast_with_other_segment: bool = True
 
     def vector(self, rate_hz: float) -> Array:
         """The flat parameter vector the kernel reads."""
@@ -214,6 +223,7 @@ class ArmEkfParams:
         v[Param.SETTLE_RATIO] = self.settle_variance_ratio
         v[Param.SETTLE_MAX_S] = self.settle_max_s
         v[Param.SETTLE_GRAVITY] = float(self.settle_tilt_from_gravity)
+        v[Param.COAST_FOLLOW] = float(self.coast_with_other_segment)
         return v
 
 
@@ -682,6 +692,55 @@ def _interval_rate(aux: Array, params: Array, k: int, w: V3, ok: bool, dt: float
     return (0.0, 0.0, 0.0)
 
 
+#: Memory (s) of the recent rates that split the forearm's rate about the elbow's axes
+#: between shoulder and elbow while the upper sensor is missing: several movements long.
+RATE_STATS_TAU_S = 10.0
+
+
+@_inline
+def _track_rate_stats(aux: Array, q_u: Q4, q_l: Q4, r_u: V3, r_l: V3, dt: float) -> None:
+    """With both sensors present: the mean products of both segments' rates (segment frames
+    ``r_u``, ``r_l``) along the elbow's two axes, ``Y_U`` (flexion) and ``Z_L``
+    (pronation), forgetting over ``RATE_STATS_TAU_S``."""
+    a = 1.0 - math.exp(-dt / RATE_STATS_TAU_S)
+    l_y = q_rotate_inv(q_u, q_rotate(q_l, r_l))[1]  # Ω_L · Y_U
+    u_z = q_rotate_inv(q_l, q_rotate(q_u, r_u))[2]  # Ω_U · Z_L
+    o = Aux.RATE_STATS
+    aux[o] += a * (r_u[1] * l_y - aux[o])
+    aux[o + 1] += a * (l_y * l_y - aux[o + 1])
+    aux[o + 2] += a * (u_z * r_l[2] - aux[o + 2])
+    aux[o + 3] += a * (r_l[2] * r_l[2] - aux[o + 3])
+
+
+@_inline
+def _shoulder_share(aux: Array, i: int) -> float:
+    """The share of the forearm's rate along elbow axis ``i`` (0: ``Y_U``, 1: ``Z_L``) that
+    was the upper arm's over the recent movement: the regression coefficient of the upper
+    arm's component on the forearm's, in [0, 1]; one half without recent movement."""
+    num, den = aux[Aux.RATE_STATS + 2 * i], aux[Aux.RATE_STATS + 2 * i + 1]
+    if den <= 1e-6:
+        return 0.5
+    return min(1.0, max(0.0, num / den))
+
+
+@_inline
+def _shoulder_rate_from_forearm(aux: Array, q_u: Q4, q_l: Q4, r_l: V3) -> V3:
+    """The upper arm's rate (rad/s, GB) estimated from the forearm's ``r_l`` (forearm frame)
+    while the upper sensor is missing. In GB ``Ω_L = Ω_U + φ̇ Y_U + ψ̇ Z_L`` (flexion about the
+    upper arm's y axis, pronation about the forearm's long axis): the part of ``Ω_L``
+    across both elbow axes can only be the shoulder's; the parts along them are the
+    shoulder's or the elbow's, split as they were over the recent movement
+    (:func:`_shoulder_share`). All of it to the shoulder had turned the upper arm with the
+    elbow's flexion (an elbow exercise: elevation errors up to 64° through an upper-sensor
+    outage); a fixed half split, by half of that."""
+    w = q_rotate(q_l, r_l)
+    y_u = q_rotate(q_u, (0.0, 1.0, 0.0))
+    z_l = q_rotate(q_l, (0.0, 0.0, 1.0))
+    a = (1.0 - _shoulder_share(aux, 0)) * v_dot(w, y_u)
+    b = (1.0 - _shoulder_share(aux, 1)) * v_dot(w, z_l)
+    return v_sub(w, v_add(v_scale(y_u, a), v_scale(z_l, b)))
+
+
 @_inline
 def _predict(
     x: Array, p: Array, aux: Array, params: Array,
@@ -689,8 +748,18 @@ def _predict(
 ) -> None:  # fmt: skip
     """Stage: ``q ← q ⊗ exp(½ω dt)`` per segment, ``P ← F P Fᵀ + Q``; a segment whose
     sample is missing coasts (its angle variance grows with ``coast_noise``)."""
-    d_u = q_exp(_interval_rate(aux, params, 0, w_u, ok_u, dt), dt)
-    d_l = q_exp(_interval_rate(aux, params, 1, w_l, ok_l, dt), dt)
+    r_u = _interval_rate(aux, params, 0, w_u, ok_u, dt)
+    r_l = _interval_rate(aux, params, 1, w_l, ok_l, dt)
+    if params[Param.COAST_FOLLOW] > 0.5:
+        q_u, q_l = _load4(x, _seg(0)), _load4(x, _seg(1))
+        if ok_u and ok_l:
+            _track_rate_stats(aux, q_u, q_l, r_u, r_l, dt)
+        elif ok_u and aux[Aux.SINCE_GYRO + 1] + dt > params[Param.HOLD_S]:
+            r_l = q_rotate_inv(q_l, q_rotate(q_u, r_u))
+        elif ok_l and aux[Aux.SINCE_GYRO] + dt > params[Param.HOLD_S]:
+            r_u = q_rotate_inv(q_u, _shoulder_rate_from_forearm(aux, q_u, q_l, r_l))
+    d_u = q_exp(r_u, dt)
+    d_l = q_exp(r_l, dt)
     _fill_right_mult(aux, _f_block(0), d_u)
     _fill_right_mult(aux, _f_block(1), d_l)
     _store4(x, _seg(0), q_mul(_load4(x, _seg(0)), d_u))
@@ -721,6 +790,7 @@ def _coast_gap(x: Array, p: Array, aux: Array, params: Array, gap: float) -> Non
         aux[Aux.SINCE_COAST + k] = 0.0
         aux[Aux.HEADING_LOST + k] = 1.0
         aux[Aux.ACQ_T + k] = 0.0
+        aux[Aux.LOST_VAR + k] = _heading_variance(x, p, k)
 
 
 @_inline
@@ -742,18 +812,32 @@ def _compensate_motion(
         dw_u = v_scale(v_sub(w_u, _load3(aux, Aux.PREV_W)), 1.0 / dt)
         r_u = _load3(calib, Calib.R_U)
         f_u = v_sub(f_u, v_add(v_cross(dw_u, r_u), v_cross(w_u, v_cross(w_u, r_u))))
+    # The elbow's acceleration (upper-arm frame), known from the upper arm alone.
+    a_e = (0.0, 0.0, 0.0)
+    if own_u:
+        dw_u = v_scale(v_sub(w_u, _load3(aux, Aux.PREV_W)), 1.0 / dt)
+        e_u = _load3(calib, Calib.ELBOW)
+        a_e = v_add(v_cross(dw_u, e_u), v_cross(w_u, v_cross(w_u, e_u)))
+    # The elbow's acceleration cannot be removed from the forearm's reading without both
+    # headings; its size is known in any frame and goes into the inclination's noise.
+    left = 0.0 if elbow else v_norm(a_e)
     if own_l:
         dw_l = v_scale(v_sub(w_l, _load3(aux, Aux.PREV_W + 3)), 1.0 / dt)
         r_l = _load3(calib, Calib.R_L)
         a_l = v_add(v_cross(dw_l, r_l), v_cross(w_l, v_cross(w_l, r_l)))
         if elbow:
-            dw_u = v_scale(v_sub(w_u, _load3(aux, Aux.PREV_W)), 1.0 / dt)
-            e_u = _load3(calib, Calib.ELBOW)
-            a_e = v_add(v_cross(dw_u, e_u), v_cross(w_u, v_cross(w_u, e_u)))
             # Elbow acceleration from the upper-arm frame into the forearm frame.
             a_e_l = q_rotate_inv(_load4(x, _seg(1)), q_rotate(_load4(x, _seg(0)), a_e))
             a_l = v_add(a_e_l, a_l)
         f_l = v_sub(f_l, a_l)
+    aux[Aux.ELBOW_ACC_LEFT] = left if comp else 0.0
+    # The first sample after a coast has no previous rate, so no ω̇: a segment's own
+    # acceleration stays in its reading, unknown (tens of degrees off the vertical when
+    # the arm swings), and the coast's large variance would take it in whole.
+    for k in range(2):
+        ok = ok_u if k == 0 else ok_l
+        own = own_u if k == 0 else own_l
+        aux[Aux.UNCOMPENSATED + k] = 1.0 if comp and ok and not own else 0.0
     for k in range(2):
         ok = ok_u if k == 0 else ok_l
         if ok:
@@ -807,8 +891,14 @@ def _gravity_update(
     up = v_scale(f, 1.0 / v_norm(f))
     r = (2.0 * params[Param.SIGMA_Q]) ** 2 * inflate  # unit-vector noise ≈ angle ≈ 2 × quat
     jac = _W + Work.JAC
+    # One linearisation at the predicted state for all three rows (the joint update, done
+    # row by row). Relinearising after each row, as a chain of independent scalar updates
+    # would, moves the unobserved heading direction between rows, and with a coasted
+    # heading's large variance that made gravity alone collapse it in a step or two: the
+    # variance then claimed a heading the filter did not have.
+    q0 = _load4(x, o)
+    w, qx, qy, qz = q0
     for c in range(3):
-        w, qx, qy, qz = _load4(x, o)
         if c == 0:
             h, g = 2.0 * (qx * qz - w * qy), (-2.0 * qy, 2.0 * qz, -2.0 * w, 2.0 * qx)
         elif c == 1:
@@ -816,11 +906,54 @@ def _gravity_update(
         else:
             h = w * w - qx * qx - qy * qy + qz * qz
             g = (2.0 * w, -2.0 * qx, -2.0 * qy, 2.0 * qz)
+        moved = 0.0  # g · (q − q0): the linearised effect of the rows already applied
+        for j in range(4):
+            moved += g[j] * (x[o + j] - q0[j])
         for i in range(N_STATE):
             aux[jac + i] = 0.0
         for j in range(4):
             aux[jac + o + j] = g[j]
-        _row_update(x, p, aux, up[c] - h, r)
+        _row_update(x, p, aux, up[c] - h - moved, r)
+
+
+@_inline
+def _heading_direction(q: Q4) -> Q4:
+    """The unit direction in quaternion space in which ``q_GB_seg`` moves when the segment
+    turns about GB's vertical: ``(0, 0, 0, 1) ⊗ q`` normalised (a heading turn ε of a unit
+    ``q`` is ``q + ε/2 · u``; between updates the state is slightly off the unit sphere)."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (-q[3] / n, -q[2] / n, q[1] / n, q[0] / n)
+
+
+@_inline
+def _heading_variance(x: Array, p: Array, k: int) -> float:
+    """Segment ``k``'s heading variance in quaternion units² (``uᵀ P u``, ``u`` from
+    :func:`_heading_direction`)."""
+    o = _seg(k)
+    u = _heading_direction(_load4(x, o))
+    v = 0.0
+    for i in range(4):
+        for j in range(4):
+            v += u[i] * p[o + i, o + j] * u[j]
+    return v
+
+
+@_inline
+def _hold_heading_variance(x: Array, p: Array, aux: Array, k: int) -> None:
+    """Stage (re-acquiring): keep segment ``k``'s heading variance at least where the coast
+    left it. Gravity says nothing about the heading, but the linearised updates of an
+    orientation whose variance spans tens of degrees leak into it from step to step (one
+    realistic session: the forearm's orientation variance from 1.5 to 2e-5 within a second,
+    while it was 120° off), and the
+    outage smoothing reads this variance to weigh the forward run against the backward one."""
+    gap = aux[Aux.LOST_VAR + k] - _heading_variance(x, p, k)
+    if gap <= 0.0:
+        return
+    o = _seg(k)
+    u = _heading_direction(_load4(x, o))
+    for i in range(4):
+        for j in range(4):
+            p[o + i, o + j] += gap * u[i] * u[j]
 
 
 @_inline
@@ -872,12 +1005,23 @@ def _triad_updates(
             aux[Aux.MAG_USED + k] = 0.0
             continue
         f, w, m = (f_u, w_u, m_u) if k == 0 else (f_l, w_l, m_l)
+        if aux[Aux.UNCOMPENSATED + k] > 0.5:
+            aux[Aux.MAG_USED + k] = 0.0
+            continue  # see _compensate_motion
         fn = v_norm(f)
         if fn < 1.0 or v_norm(v_cross(f, m)) < 1e-6 * fn * v_norm(m):
             continue  # free fall or field along gravity: no usable measurement
         dev = abs(fn - GRAVITY_M_S2) / params[Param.ACC_TOL]
         rate = v_norm(w) / params[Param.GYR_TOL]
         inflate = 1.0 + dev * dev + rate * rate
+        if k == 1:
+            # The acceleration left in the forearm's reading tilts the measured vertical by
+            # up to |a|/g rad, whatever it does to the norm (after a 0.12 s outage of a
+            # swinging arm: 5.3 m/s², 32°, and with the coast's large variance the forearm
+            # went 30° off within 0.1 s); as a variance of the unit vector, in units of the
+            # update's own (2 σ_q)².
+            tilt = aux[Aux.ELBOW_ACC_LEFT] / GRAVITY_M_S2
+            inflate += tilt * tilt / (2.0 * params[Param.SIGMA_Q]) ** 2
         if _heading_lost(aux, params, k):
             # Re-acquiring after coasting: the heading is as uncertain as the inclination.
             # The tilt-only TRIAD quaternion (small noise on all four components) would pin
@@ -885,6 +1029,7 @@ def _triad_updates(
             # alone; the heading waits for the averaged fix (:func:`_reacquire`).
             aux[Aux.MAG_USED + k] = 0.0
             _gravity_update(x, p, aux, params, k, f, inflate)
+            _hold_heading_variance(x, p, aux, k)
         else:
             if params[Param.SETTLE_GRAVITY] > 0.5 and aux[Aux.TILT_T + k] >= 0.0:
                 # Settling after a fix: TRIAD's full quaternion with the predicted field
@@ -914,6 +1059,20 @@ def _elbow_velocity_gb(
     if not ok_u or _heading_lost(aux, params, 0):
         return (math.nan, math.nan, math.nan)
     return q_rotate(_load4(x, _seg(0)), v_cross(w_u, _load3(calib, Calib.ELBOW)))
+
+
+#: The heading fix after a coast: repetitions of the elbow's velocity-change correction
+#: (each turns it into the window's frame with the previous fix), and how far (fraction)
+#: the corrected average may be from gravity's norm (an MPU-9250's accelerometer bias and
+#: scale errors stay within about 0.9 m/s², below 10 %).
+REACQ_ELBOW_ITERATIONS = 3
+REACQ_GRAVITY_TOL = 0.1
+#: ... and how far (the sine of the angle) the forearm's fix may be from across the upper
+#: arm's flexion axis. The tracker's own estimates, with the strap errors the aligned
+#: refinement leaves, the soft tissue and the upper arm's own error, were up to 21° from it
+#: on realistic sessions with every effect (diagnostic seeds, p99 up to 9°); 15° had refused
+#: good fixes for seconds.
+REACQ_HINGE_TOL = math.sin(math.radians(30.0))
 
 
 @_inline
@@ -968,23 +1127,51 @@ def _reacquire(
     o = _seg(k)
     qg = _load4(aux, Aux.QGB + 4 * k)
     use_mag = params[Param.USE_MAG] > 0.5 and ref_norm > 0.0 and mn > 0.0
+    dve = v_sub(v_elbow, _load3(aux, Aux.ACQ_VE0))
+    elbow_known = k == 1 and math.isfinite(dve[0] + dve[1] + dve[2])
+    g_fix = g_avg
     if use_mag:
-        dip = math.asin(max(-1.0, min(1.0, -v_dot(m_avg, g_avg) / (gn * mn))))
+        # The gates are checked on gravity without the elbow's velocity change, turned into
+        # the window's frame by the fix it gives with the field (a fixed point, found by
+        # repeating the fix): with the arm swinging, the elbow's acceleration left in
+        # tilted the averaged gravity by up to 18° over a 0.3 s window (one realistic
+        # session), so an undisturbed field failed the dip gate for 2 s after an outage.
+        # A tilt about the field keeps the dip, so what is left must also have gravity's
+        # norm: a window the correction cannot explain is no fix.
+        if elbow_known:
+            for _ in range(REACQ_ELBOW_ITERATIONS):
+                q_m = q_mul(q_conj(qg), triad(g_fix, m_avg))
+                g_fix = v_sub(g_avg, v_scale(q_rotate_inv(q_m, dve), 1.0 / span))
+        gn = v_norm(g_fix)
+        dip = math.asin(max(-1.0, min(1.0, -v_dot(m_avg, g_fix) / (gn * mn))))
         use_mag = (
             abs(mn / ref_norm - 1.0) <= params[Param.MAG_NORM_TOL]
             and abs(dip - aux[Aux.REF_DIP + k]) <= params[Param.MAG_DIP_TOL]
+            and abs(gn / GRAVITY_M_S2 - 1.0) <= REACQ_GRAVITY_TOL
         )
+        if use_mag and elbow_known:
+            # The correction's fixed point need not be unique: with the elbow 4 m/s² off
+            # over the window (a realistic session), repeating it from the raw average
+            # settled 52° from the vertical with gravity's norm and the still pose's dip.
+            # The forearm hangs on the elbow's hinge: its long axis must be across the upper
+            # arm's flexion axis, as the elbow constraint has it.
+            q_fix = q_mul(q_mul(q_conj(qg), triad(g_fix, m_avg)), rot)
+            y_u = q_rotate(_load4(x, _seg(0)), (0.0, 1.0, 0.0))
+            z_l = q_rotate(q_fix, (0.0, 0.0, 1.0))
+            use_mag = abs(v_dot(y_u, z_l)) <= REACQ_HINGE_TOL
     if not use_mag:
         # A disturbed field (or an unknown hard iron far from the still pose): the
         # inclination alone, the predicted heading kept; the heading stays lost and a new
         # window starts.
         q_pred0 = q_mul(_load4(x, o), q_conj(rot))
         m_avg = q_rotate_inv(q_mul(qg, q_pred0), (0.0, 1.0, -1.0))
-    q0 = q_mul(q_conj(qg), triad(g_avg, m_avg))
-    dve = v_sub(v_elbow, _load3(aux, Aux.ACQ_VE0))
-    if k == 1 and math.isfinite(dve[0] + dve[1] + dve[2]):
-        g_avg = v_sub(g_avg, v_scale(q_rotate_inv(q0, dve), 1.0 / span))
+    if use_mag:
+        q0 = q_mul(q_conj(qg), triad(g_fix, m_avg))
+    else:
         q0 = q_mul(q_conj(qg), triad(g_avg, m_avg))
+        if elbow_known:
+            g_avg = v_sub(g_avg, v_scale(q_rotate_inv(q0, dve), 1.0 / span))
+            q0 = q_mul(q_conj(qg), triad(g_avg, m_avg))
     z = q_normalize(q_mul(q0, rot))
     if q_dot(z, _load4(x, o)) < 0.0:
         z = (-z[0], -z[1], -z[2], -z[3])
@@ -1131,6 +1318,7 @@ def ekf_step(
             if aux[Aux.COAST_LEN + k] > params[Param.HOLD_S]:
                 aux[Aux.HEADING_LOST + k] = 1.0
                 aux[Aux.ACQ_T + k] = 0.0  # the window restarts after the coast
+            aux[Aux.LOST_VAR + k] = _heading_variance(x, p, k)
             flags |= STEP_COAST_U << k
         else:
             aux[Aux.SINCE_COAST + k] += dt

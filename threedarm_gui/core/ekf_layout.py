@@ -76,6 +76,7 @@ class Param(Blocks):
     SETTLE_RATIO = 1  # settled once the orientation variance is back within this × before
     SETTLE_MAX_S = 1  # s, longest a segment is marked settling after its fix
     SETTLE_GRAVITY = 1  # flag: while settling after a fix, the inclination from gravity alone
+    COAST_FOLLOW = 1  # flag: a coasting segment turns with the other one (elbow held)
 
 
 N_PARAMS = total(Param)
@@ -117,6 +118,8 @@ class Aux(Blocks):
     LP = 12  # low-pass last input and output (3 + 3) per segment
     INIT = 1  # 1.0 once initialised
     CONSTRAINT = 1  # last Y_U · Z_L before the constraint update
+    ELBOW_ACC_LEFT = 1  # m/s², acceleration left in the forearm's reading this step (size)
+    UNCOMPENSATED = 2  # this step's reading kept its segment's own acceleration (U, L)
     MAG_USED = 2  # whether each heading update used the magnetometer
     QGB = 8  # GB as each sensor's magnetometer sees it
     REF_NORM = 2  # field norm (µT) each sensor expects
@@ -145,6 +148,10 @@ class Aux(Blocks):
     SETTLE_REF = 2
     FIX_VAR = 2  # orientation variance (trace) right after the last heading fix, U and L
     TILT_T = 2  # s since the fix while the inclination comes from gravity alone (< 0: not)
+    LOST_VAR = 2  # heading variance (quaternion units²) the last coast left, U and L
+    # Recent rates about the elbow's two axes (mean products, rad²/s², forgetting over
+    # RATE_STATS_TAU_S): upper·forearm and forearm² along Y_U, then the same along Z_L.
+    RATE_STATS = 4
     SINCE_FIX = 2
     GATE_NORM = 2  # the calibration's field gates once the hard iron is known (0: none)
     GATE_DIP = 2

@@ -90,10 +90,14 @@ def outage_windows(t: Array, flags: NDArray[np.int64], after_s: float) -> list[t
 
 def _backward_start(aux_end: Array) -> Array:
     """The auxiliary state a backward run starts from: the forward run's last one, with the
-    coasting, re-acquisition and settling memories cleared and no previous rate."""
+    coasting, re-acquisition and settling memories and the rate statistics cleared and no
+    previous rate."""
     aux = aux_end.copy()
     aux[Aux.INIT] = 1.0
     aux[Aux.FLAGS] = 0.0
+    # The rates' split between shoulder and elbow is learnt afresh from the rows it runs
+    # over (the session's last rows are not the outage's neighbourhood).
+    aux[Aux.RATE_STATS : Aux.RATE_STATS + 4] = 0.0
     for k in range(2):
         aux[Aux.PREV_OK + k] = 0.0
         aux[Aux.SINCE_GYRO + k] = 0.0

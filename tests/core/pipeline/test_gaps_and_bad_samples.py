@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.stream_cuts import cut
 from threedarm_gui.core import ekf_layout as lay
 from threedarm_gui.core.pipeline import ArmTracker, ProcessResult, TrackerConfig, process_session
 from threedarm_gui.core.samples import SensorStream
@@ -27,11 +28,6 @@ def wrist_err_cm(res, out: ProcessResult, t0: float, t1: float) -> float:
     sel = (out.t >= t0) & (out.t < t1)
     truth = res.truth.at(out.t[sel])
     return float(np.linalg.norm(out.wrist[sel] - truth.wrist, axis=1).mean() * 100)
-
-
-def cut(s: SensorStream, t0: float, t1: float) -> SensorStream:
-    k = (s.t < t0) | (s.t >= t1)
-    return SensorStream(s.t[k], s.acc[k], s.gyr[k], s.mag[k], {n: v[k] for n, v in s.extra.items()})
 
 
 def with_bad_sample(s: SensorStream, t: float, field: str, value: object) -> SensorStream:

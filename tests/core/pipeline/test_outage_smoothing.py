@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.stream_cuts import angle_deg, cut
 from threedarm_gui.core import ekf_layout as lay
 from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.outage_smoothing import (
@@ -20,7 +21,6 @@ from threedarm_gui.core.pipeline import (
     pair_streams,
     process_session,
 )
-from threedarm_gui.core.samples import SensorStream
 from threedarm_gui.core.tracking_setup import tracking_setup
 from threedarm_gui.sim import MovementSpec, SimConfig, simulate
 
@@ -28,16 +28,6 @@ from threedarm_gui.sim import MovementSpec, SimConfig, simulate
 @pytest.fixture(scope="module")
 def session():
     return simulate(SimConfig(movement=MovementSpec(kind="free"), duration_s=45.0, seed=2))
-
-
-def cut(s: SensorStream, t0: float, t1: float) -> SensorStream:
-    k = (s.t < t0) | (s.t >= t1)
-    return SensorStream(s.t[k], s.acc[k], s.gyr[k], s.mag[k], {n: v[k] for n, v in s.extra.items()})
-
-
-def angle_deg(q: np.ndarray, q_true: np.ndarray) -> np.ndarray:
-    dot = np.abs(np.sum(q * q_true, axis=1))
-    return np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
 
 
 def test_windows_run_from_each_outage_to_seconds_after_it_and_merge() -> None:

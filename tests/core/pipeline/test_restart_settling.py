@@ -1,6 +1,7 @@
-"""A segment restarted after an outage from a heading fix that is degrees off (the field
-near a magnetised object, averaged over the fix's window) must be pulled back by what
-follows, not held there by the filter's own inclination updates."""
+"""A segment restarted after an outage from a heading fix (which can be degrees off: the
+field near a magnetised object, averaged over the fix's window) must keep the fix's heading
+uncertainty while it settles, so that the field and the elbow constraint can pull it back:
+the filter's own inclination updates must not pin it."""
 
 from __future__ import annotations
 
@@ -9,63 +10,66 @@ import dataclasses
 import numpy as np
 import pytest
 
-from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core import arm_ekf
 from threedarm_gui.core.arm_ekf import ArmEkfParams
-from threedarm_gui.core.pipeline import TrackerConfig, process_session
-from threedarm_gui.core.samples import SensorStream
-from threedarm_gui.sim import MovementSpec, SensorModel, SimConfig, simulate
+from threedarm_gui.core.ekf_layout import Aux, State
+from threedarm_gui.core.pipeline import TrackerConfig, _EkfRunner, _rate_from, pair_streams
+from threedarm_gui.core.tracking_setup import tracking_setup
+from threedarm_gui.sim import MovementSpec, SimConfig, simulate
 
-GAP = (30.0, 31.0)
-#: The forearm's field turned about the vertical by this much from the gap's end to
-#: ``FIELD_BACK_S`` (norm and dip unchanged, so the field gates pass it): the fix is that
-#: far off. Then, to 40 s, the field is 20 % too strong (the gates refuse it), so only the
-#: elbow constraint can bring the heading back, as near a magnetised object.
-FIX_ERROR_DEG = 10.0
-FIELD_BACK_S = 31.8
-
-
-def _turned_fix(res) -> SensorStream:
-    s = res.streams["lower"]
-    keep = (s.t < GAP[0]) | (s.t >= GAP[1])
-    mag = s.mag.copy()
-    w = (s.t >= GAP[1]) & (s.t < FIELD_BACK_S)
-    a = np.radians(FIX_ERROR_DEG)
-    up = qt.rotate(qt.conjugate(res.truth.at(s.t[w]).q_lower_sensor_enu), [0.0, 0.0, 1.0])
-    for i, u in zip(np.flatnonzero(w), up, strict=True):  # about the vertical (Rodrigues)
-        m = mag[i]
-        mag[i] = m * np.cos(a) + np.cross(u, m) * np.sin(a) + u * (u @ m) * (1 - np.cos(a))
-    mag[(s.t >= FIELD_BACK_S) & (s.t < 40.0)] *= 1.2
-    return SensorStream(s.t[keep], s.acc[keep], s.gyr[keep], mag[keep],
-                        {k: v[keep] for k, v in s.extra.items()})  # fmt: skip
+FIX_AT_S = 20.0
+RESTART_SIGMA_RAD = ArmEkfParams().restart_sigma_rad
 
 
 @pytest.fixture(scope="module")
 def session():
-    # No hard iron: the test turns the Earth's field as the sensor sees it.
-    sensors = SensorModel(mag_hard_iron_ut=0.0)
-    return simulate(SimConfig(movement=MovementSpec(kind="free"), duration_s=45.0, seed=2,
-                              sensors=sensors))  # fmt: skip
+    return simulate(SimConfig(movement=MovementSpec(kind="free"), duration_s=25.0, seed=2))
 
 
-def _forearm_azimuth_error_deg(res, out, t0: float, t1: float) -> float:
-    sel = (out.t >= t0) & (out.t < t1)
-    truth = res.truth.at(out.t[sel])
-    est = out.wrist[sel] - out.elbow[sel]
-    ref = truth.wrist - truth.elbow
-    d = np.arctan2(est[:, 1], est[:, 0]) - np.arctan2(ref[:, 1], ref[:, 0])
-    return float(np.degrees(np.abs(np.angle(np.exp(1j * d)))).mean())
+def _heading_variance_after_fix(session, settle: bool) -> list[float]:
+    """The forearm's heading variance over 1 s of free movement after a heading fix, as a
+    fraction of the fix's; the field refused by the gates (30 % too strong) and the elbow
+    constraint off, so nothing measured says anything about the heading."""
+    ekf = dataclasses.replace(ArmEkfParams(), settle_tilt_from_gravity=settle, use_constraint=False)
+    cfg = tracking_setup(session.streams, TrackerConfig(ekf=ekf)).config
+    ps = pair_streams(session.streams["upper"], session.streams["lower"], cfg.max_interp_s)
+    runner = _EkfRunner(cfg.calibration, cfg.ekf_params(), _rate_from(ps.t[:200]))
+
+    def step(i: int, mag_scale: float) -> None:
+        runner.step(
+            float(ps.t[i]),
+            (ps.acc_u[i], ps.gyr_u[i], ps.mag_u[i]),
+            (ps.acc_l[i], ps.gyr_l[i], mag_scale * ps.mag_l[i]),
+        )
+
+    i0 = int(np.searchsorted(ps.t, FIX_AT_S))
+    for i in range(i0):
+        step(i, 1.0)
+    # The state a fix leaves (arm_ekf._reacquire): the forearm's block reset to the restart
+    # uncertainty in the tangent space, settling from now on.
+    o = State.Q_L
+    z = runner.x[o : o + 4].copy()
+    v = 0.25 * RESTART_SIGMA_RAD**2
+    runner.p[o : o + 4, :] = 0.0
+    runner.p[:, o : o + 4] = 0.0
+    runner.p[o : o + 4, o : o + 4] = v * (np.eye(4) - np.outer(z, z))
+    runner.aux[Aux.TILT_T + 1] = 0.0
+    runner.aux[Aux.SINCE_FIX + 1] = 0.0
+    runner.aux[Aux.FIX_VAR + 1] = 3.0 * v
+    h0 = arm_ekf._heading_variance(runner.x, runner.p, 1)
+    out = []
+    for i in range(i0, i0 + 100):
+        step(i, 1.3)
+        out.append(arm_ekf._heading_variance(runner.x, runner.p, 1) / h0)
+    return out
 
 
-def test_a_fix_degrees_off_is_pulled_back_while_the_segment_settles(session) -> None:
-    streams = dict(session.streams)
-    streams["lower"] = _turned_fix(session)
-    errs = {}
-    for settle in (True, False):
-        ekf = dataclasses.replace(ArmEkfParams(), settle_tilt_from_gravity=settle)
-        out = process_session(streams, TrackerConfig(ekf=ekf))
-        errs[settle] = _forearm_azimuth_error_deg(session, out, 35.0, 40.0)
-    # The inclination updates' TRIAD quaternion carries the predicted heading: during the
-    # settling they held the fix (5.5° off, 8 s later); from the gravity direction alone
-    # they leave the heading's variance to the elbow constraint, which pulls it back (1°).
-    assert errs[False] > 0.4 * FIX_ERROR_DEG, errs
-    assert errs[True] < 0.2 * FIX_ERROR_DEG, errs
+def test_the_inclination_updates_leave_a_restarted_heading_uncertain(session) -> None:
+    settling = _heading_variance_after_fix(session, True)
+    pinning = _heading_variance_after_fix(session, False)
+    # From the gravity direction alone the heading keeps the fix's variance (the gyro adds
+    # a little); TRIAD's full quaternion with the predicted field carries the predicted
+    # heading with a small noise on all four components and pins it at once (to 6 % after
+    # one step, 0.1 % after 1 s).
+    assert min(settling) > 0.95, min(settling)
+    assert pinning[0] < 0.2 and pinning[-1] < 0.01, (pinning[0], pinning[-1])
