@@ -732,7 +732,7 @@ def _shoulder_rate_from_forearm(aux: Array, q_u: Q4, q_l: Q4, r_l: V3) -> V3:
     shoulder's or the elbow's, split as they were over the recent movement
     (:func:`_shoulder_share`). All of it to the shoulder had turned the upper arm with the
     elbow's flexion (an elbow exercise: elevation errors up to 64° through an upper-sensor
-    outage); a fixed half split, by half of that."""
+    outage), and a fixed half split still by half as much."""
     w = q_rotate(q_l, r_l)
     y_u = q_rotate(q_u, (0.0, 1.0, 0.0))
     z_l = q_rotate(q_l, (0.0, 0.0, 1.0))
@@ -793,21 +793,32 @@ def _coast_gap(x: Array, p: Array, aux: Array, params: Array, gap: float) -> Non
         aux[Aux.LOST_VAR + k] = _heading_variance(x, p, k)
 
 
+#: See :func:`_compensate_motion`: half of the 60° beyond which turning the elbow's
+#: acceleration with the predicted heading leaves more than leaving it in.
+LOST_COMPENSATE_RAD = math.radians(30.0)
+
+
 @_inline
 def _compensate_motion(
-    x: Array, aux: Array, calib: Array, params: Array,
+    x: Array, p: Array, aux: Array, calib: Array, params: Array,
     dt: float, w_u: V3, w_l: V3, f_u: V3, f_l: V3, ok_u: bool, ok_l: bool,
 ) -> tuple[V3, V3]:  # fmt: skip
     """Stage: remove the arm's own acceleration from both specific forces (fixed shoulder
     pivot, see module doc), using the predicted orientations; remembers ω for ω̇ and the
     midpoint rule. A segment's own rotation needs its this and previous rate; the elbow's
-    acceleration in the forearm also needs the upper arm's and both headings (else it is
-    left in)."""
+    acceleration in the forearm also needs the upper arm's and its heading, and the
+    forearm's heading known or, while it is lost, still near (else it is left in)."""
     comp = params[Param.COMPENSATE] > 0.5 and dt > 0.0
     own_u = comp and ok_u and aux[Aux.PREV_OK] > 0.5
     own_l = comp and ok_l and aux[Aux.PREV_OK + 1] > 0.5
-    # A lost heading would rotate the elbow's acceleration into the forearm frame wrongly.
-    elbow = own_u and not (_heading_lost(aux, params, 0) or _heading_lost(aux, params, 1))
+    # A heading off by δ turns the elbow's acceleration into the forearm frame off by δ:
+    # removed, it leaves about |a|·δ, left in all of |a|. A lost forearm heading that the
+    # coast left within LOST_COMPENSATE_RAD (1σ; a short outage, the forearm turned with the
+    # upper arm) is still the better guess.
+    sigma_l = 0.0
+    if _heading_lost(aux, params, 1):
+        sigma_l = 2.0 * math.sqrt(max(0.0, _heading_variance(x, p, 1)))
+    elbow = own_u and not _heading_lost(aux, params, 0) and sigma_l <= LOST_COMPENSATE_RAD
     if own_u:
         dw_u = v_scale(v_sub(w_u, _load3(aux, Aux.PREV_W)), 1.0 / dt)
         r_u = _load3(calib, Calib.R_U)
@@ -818,9 +829,9 @@ def _compensate_motion(
         dw_u = v_scale(v_sub(w_u, _load3(aux, Aux.PREV_W)), 1.0 / dt)
         e_u = _load3(calib, Calib.ELBOW)
         a_e = v_add(v_cross(dw_u, e_u), v_cross(w_u, v_cross(w_u, e_u)))
-    # The elbow's acceleration cannot be removed from the forearm's reading without both
-    # headings; its size is known in any frame and goes into the inclination's noise.
-    left = 0.0 if elbow else v_norm(a_e)
+    # What of the elbow's acceleration cannot be removed from the forearm's reading: its
+    # size is known in any frame and goes into the inclination's noise.
+    left = v_norm(a_e) * sigma_l if elbow else v_norm(a_e)
     if own_l:
         dw_l = v_scale(v_sub(w_l, _load3(aux, Aux.PREV_W + 3)), 1.0 / dt)
         r_l = _load3(calib, Calib.R_L)
@@ -944,8 +955,8 @@ def _hold_heading_variance(x: Array, p: Array, aux: Array, k: int) -> None:
     left it. Gravity says nothing about the heading, but the linearised updates of an
     orientation whose variance spans tens of degrees leak into it from step to step (one
     realistic session: the forearm's orientation variance from 1.5 to 2e-5 within a second,
-    while it was 120° off), and the
-    outage smoothing reads this variance to weigh the forward run against the backward one."""
+    while it was 120° off), and the outage smoothing reads this variance to weigh the
+    forward run against the backward one."""
     gap = aux[Aux.LOST_VAR + k] - _heading_variance(x, p, k)
     if gap <= 0.0:
         return
@@ -1297,7 +1308,7 @@ def ekf_step(
     d_u = q_mul(q_conj(q_u0), _load4(x, _seg(0)))
     d_l = q_mul(q_conj(q_l0), _load4(x, _seg(1)))
     raw_fu, raw_fl = f_u, f_l
-    f_u, f_l = _compensate_motion(x, aux, calib, params, dt, w_u, w_l, f_u, f_l, ok_u, ok_l)
+    f_u, f_l = _compensate_motion(x, p, aux, calib, params, dt, w_u, w_l, f_u, f_l, ok_u, ok_l)
     if params[Param.USE_LP] > 0.5:
         if ok_u:
             f_u = _lowpass3(aux, Aux.LP, f_u, params)
