@@ -1160,15 +1160,17 @@ def _reacquire(
             and abs(dip - aux[Aux.REF_DIP + k]) <= params[Param.MAG_DIP_TOL]
             and abs(gn / GRAVITY_M_S2 - 1.0) <= REACQ_GRAVITY_TOL
         )
-        if use_mag and elbow_known:
+    q0 = (1.0, 0.0, 0.0, 0.0)  # the segment at the window's start
+    if use_mag:
+        q0 = q_mul(q_conj(qg), triad(g_fix, m_avg))
+        if elbow_known:
             # The correction's fixed point need not be unique: with the elbow 4 m/s² off
             # over the window (a realistic session), repeating it from the raw average
             # settled 52° from the vertical with gravity's norm and the still pose's dip.
             # The forearm hangs on the elbow's hinge: its long axis must be across the upper
             # arm's flexion axis, as the elbow constraint has it.
-            q_fix = q_mul(q_mul(q_conj(qg), triad(g_fix, m_avg)), rot)
             y_u = q_rotate(_load4(x, _seg(0)), (0.0, 1.0, 0.0))
-            z_l = q_rotate(q_fix, (0.0, 0.0, 1.0))
+            z_l = q_rotate(q_mul(q0, rot), (0.0, 0.0, 1.0))
             use_mag = abs(v_dot(y_u, z_l)) <= REACQ_HINGE_TOL
     if not use_mag:
         # A disturbed field (or an unknown hard iron far from the still pose): the
@@ -1176,9 +1178,6 @@ def _reacquire(
         # window starts.
         q_pred0 = q_mul(_load4(x, o), q_conj(rot))
         m_avg = q_rotate_inv(q_mul(qg, q_pred0), (0.0, 1.0, -1.0))
-    if use_mag:
-        q0 = q_mul(q_conj(qg), triad(g_fix, m_avg))
-    else:
         q0 = q_mul(q_conj(qg), triad(g_avg, m_avg))
         if elbow_known:
             g_avg = v_sub(g_avg, v_scale(q_rotate_inv(q0, dve), 1.0 / span))
