@@ -39,6 +39,7 @@ from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.ekf_layout import Aux, State
+from threedarm_gui.core.interp_rows import interp_columns
 from threedarm_gui.core.kinematics import (
     elbow_flexion_deg,
     joint_positions,
@@ -180,6 +181,10 @@ def upper_gap_rows(t_upper: Array, t_lower: Array, hold_s: float) -> NDArray[np.
     return own
 
 
+#: Pairings of at least this many rows interpolate with the compiled :func:`interp_columns`.
+INTERP_KERNEL_MIN_ROWS = 1 << 16
+
+
 def pair_streams(
     upper: SensorStream, lower: SensorStream, max_interp_s: float = 0.06
 ) -> PairedStreams:
@@ -241,11 +246,19 @@ def pair_streams(
         missing = ~ok
 
         all_good = bool(good.all())
+        # Long sessions: one compiled pass per reading instead of three ``np.interp``
+        # searches (bit-identical); short ones do not load another kernel.
+        compiled = t.shape[0] >= INTERP_KERNEL_MIN_ROWS
+        good_rows = np.flatnonzero(good) if compiled else None
 
         def interp(a: Array) -> Array:
             out = np.empty((t.shape[0], 3))
-            for j in range(3):
-                out[:, j] = np.interp(t, lt, a[:, j] if all_good else a[good, j])
+            if good_rows is not None:
+                fp = np.ascontiguousarray(a, dtype=np.float64)
+                interp_columns(t, lt, b, fp, good_rows, out)
+            else:
+                for j in range(3):
+                    out[:, j] = np.interp(t, lt, a[:, j] if all_good else a[good, j])
             out[missing] = np.nan
             return out
 
