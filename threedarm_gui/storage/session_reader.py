@@ -41,6 +41,7 @@ Read, with a warning in ``Session.warnings`` and a count in ``Session.skipped``:
 
 from __future__ import annotations
 
+import mmap
 import os
 import re
 import threading
@@ -58,6 +59,9 @@ from threedarm_gui.storage.errors import SessionFormatError
 from threedarm_gui.storage.sensor_names import extension_sensors
 from threedarm_gui.storage.sidecar import read_sidecar
 from threedarm_gui.storage.unit_checks import check_units
+
+#: A file's contents: its bytes, or a read-only map of a large file (``_file_bytes``).
+FileBytes = bytes | mmap.mmap
 
 #: The eleven columns every session file starts with, in this order.
 CORE_COLUMNS: tuple[str, ...] = (
@@ -143,7 +147,7 @@ def _line_of(buf: NDArray[np.uint8], offset: int) -> int:
     return int(csv_parse.count_newlines(buf[:offset])) + 1
 
 
-def _parse_header(path: Path, data: bytes) -> tuple[tuple[str, ...], int]:
+def _parse_header(path: Path, data: FileBytes) -> tuple[tuple[str, ...], int]:
     """The header's column names and the byte offset of the first data line."""
     end = data.find(b"\n")
     header_end = len(data) if end < 0 else end
@@ -185,7 +189,7 @@ def _parse_header(path: Path, data: bytes) -> tuple[tuple[str, ...], int]:
     return names, (header_end + 1 if end >= 0 else len(data))
 
 
-def _normalise_line_ends(path: Path, data: bytes, problems: _Problems) -> bytes:
+def _normalise_line_ends(path: Path, data: FileBytes, problems: _Problems) -> FileBytes:
     """``data`` with CR-only line ends (classic Mac) turned into newlines; refuse UTF-16."""
     if data[:2] in (b"\xff\xfe", b"\xfe\xff") or b"\x00" in data[:64]:
         raise SessionFormatError(path, 1, "the file is UTF-16 (or binary) text; save it as UTF-8")
@@ -193,7 +197,7 @@ def _normalise_line_ends(path: Path, data: bytes, problems: _Problems) -> bytes:
     head = data[: first_nl if first_nl >= 0 else len(data)]
     if b"\r" in head.rstrip(b"\r"):
         problems.warn(None, "CR-only line ends (classic Mac) read as line breaks")
-        return data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+        return bytes(data).replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     return data
 
 
@@ -204,7 +208,7 @@ def _names_table(names: list[str]) -> tuple[NDArray[np.uint8], NDArray[np.int64]
     return blob, offsets
 
 
-def _field_text(data: bytes, start: int) -> str:
+def _field_text(data: FileBytes, start: int) -> str:
     """The text of the field starting at byte ``start`` (for messages)."""
     end = start
     while end < len(data) and data[end] not in b",\n":
@@ -212,7 +216,9 @@ def _field_text(data: bytes, start: int) -> str:
     return data[start:end].decode("utf-8", "replace").strip()
 
 
-def _reparse_exact(data: bytes, start: int, n_fields: int, row_vals: NDArray[np.float64]) -> bool:
+def _reparse_exact(
+    data: FileBytes, start: int, n_fields: int, row_vals: NDArray[np.float64]
+) -> bool:
     """Re-parse the numbers of one row with Python's exact ``float``; False if non-finite."""
     end = data.find(b"\n", start)
     fields = data[start : len(data) if end < 0 else end].split(b",")
@@ -252,7 +258,7 @@ def read_session(
             "the sidecar says the recording is still in progress (crashed, or still "
             "recording?); recover_session() repairs a crashed one",
         )
-    data = path.read_bytes()
+    data = _file_bytes(path)
     if re.match(rb"\s*\Z", data):  # (no copy of a large file, unlike strip())
         raise SessionFormatError(path, None, "file is empty (no header line)")
     data = _normalise_line_ends(path, data, problems)
@@ -263,8 +269,8 @@ def read_session(
     if split is None:
         capacity = int(csv_parse.count_newlines(buf[pos:])) + 1
     else:
-        first_lines = int(csv_parse.count_newlines(buf[pos:split]))
-        capacity = first_lines + int(csv_parse.count_newlines(buf[split:])) + 1
+        first_lines = _count_newlines(data, buf, pos, split)
+        capacity = first_lines + _count_newlines(data, buf, split, len(buf)) + 1
 
     declared = [s for s in meta.get("sensors", []) if s not in KNOWN_SENSORS]
     names = list(KNOWN_SENSORS) + declared
@@ -277,8 +283,8 @@ def read_session(
     halves = None
     if split is not None:
         blob, offsets = _names_table(names)
-        halves = _parse_halves(buf, pos, split, first_lines, blob, offsets, vals, codes, starts,
-                               flags)  # fmt: skip
+        halves = _parse_halves(data, buf, pos, split, first_lines, blob, offsets, vals, codes,
+                               starts, flags)  # fmt: skip
         if halves is not None:  # else: a problem somewhere, found and named by the scan below
             row, skipped.blank = halves
     while halves is None:
@@ -310,12 +316,7 @@ def read_session(
             break
         raise SessionFormatError(path, line, reason)
 
-    if (
-        in_progress
-        and row > 0
-        and not data.endswith(b"\n")
-        and starts[row - 1] == _last_line_start(data)
-    ):
+    if in_progress and row > 0 and data[-1:] != b"\n" and starts[row - 1] == _last_line_start(data):
         problems.warn(_line_of(buf, int(starts[row - 1])), "unterminated last line dropped")
         skipped.truncated = 1
         row -= 1
@@ -382,25 +383,49 @@ def read_session(
         plans[-1] = (name, idx, events)
     del buf, data
 
-    streams: dict[str, SensorStream] = {}
-    for name, rows, events in plans:
-        for is_error, at, message in events:
-            if is_error:
-                raise SessionFormatError(path, at, message)
-            problems.warn(at, message)
-        if rows is None:
-            continue
+    aligned = meta.get("mounting") == "aligned"
+    if any(is_error for _, _, events in plans for is_error, _, _ in events):
+        for _, _, events in plans:  # what came before the error, then the error
+            for is_error, at, message in events:
+                if is_error:
+                    raise SessionFormatError(path, at, message)
+                problems.warn(at, message)
+    del codes, starts, flags, keep  # (only the parsed values are needed from here on)
+
+    def gather(rows: NDArray[np.int64]) -> SensorStream:
         t, acc, gyr, mag, extra_block = _gather(vals, rows, len(extra_names))
         extra = {
             col: extra_block[j]
             for j, col in enumerate(extra_names)
             if not np.all(np.isnan(extra_block[j]))
         }
-        stream = SensorStream(t=t, acc=acc, gyr=gyr, mag=mag, extra=extra)
-        if unit_checks:
-            for w in check_units(name, stream, aligned=meta.get("mounting") == "aligned"):
-                problems.warn(None, w)
-        streams[name] = stream
+        return SensorStream(t=t, acc=acc, gyr=gyr, mag=mag, extra=extra)
+
+    def checks(name: str, stream: SensorStream) -> list[str]:
+        return check_units(name, stream, aligned=aligned) if unit_checks else []
+
+    # A large file's sensors are gathered, then checked, two at once (two threads: the
+    # gather is compiled without the GIL, the checks' numpy loops release it); the parsed
+    # block is let go before the checks. What they find is reported sensor by sensor, in
+    # the order of one pass.
+    todo = {name: rows for name, rows, _ in plans if rows is not None}
+    if len(todo) > 1 and _parallel(row):
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=2, thread_name_prefix="session-reader") as pool:
+            streams = dict(zip(todo, pool.map(gather, todo.values()), strict=True))
+            del vals
+            found = dict(zip(todo, pool.map(checks, todo, streams.values()), strict=True))
+    else:
+        streams, found = {}, {}
+        for name, rows in todo.items():
+            streams[name] = gather(rows)
+            found[name] = checks(name, streams[name])
+    for name, _, events in plans:
+        for _, at, message in events:
+            problems.warn(at, message)
+        for w in found.get(name, []):
+            problems.warn(None, w)
     return Session(
         path=path,
         streams=streams,
@@ -458,9 +483,60 @@ PARALLEL_MIN_BYTES = 32 << 20
 #: Whether large bodies may be parsed in two threads; a process pool that already keeps
 #: every core busy (``threedarm batch --jobs N``) turns it off in its workers.
 parallel_parse = True
+#: Files of at least this many rows gather and check their sensors in two threads (about
+#: as many rows as ``PARALLEL_MIN_BYTES`` holds).
+PARALLEL_MIN_ROWS = 300_000
 
 
-def _split_point(data: bytes, pos: int) -> int | None:
+#: Large files are read through a read-only memory map, parsed in chunks of this many
+#: bytes, and each chunk's pages let go of once parsed: the file's bytes are never all in
+#: memory at once (an 8-hour session is 650 MB of text; its parsed rows 500 MB).
+CHUNK_BYTES = 16 << 20
+
+
+def _file_bytes(path: Path) -> FileBytes:
+    """The file's contents: a read-only map for large files (``PARALLEL_MIN_BYTES`` on, the
+    ones parsed in chunks), the bytes themselves for small ones."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size == 0 or size < PARALLEL_MIN_BYTES or not hasattr(mmap, "MADV_DONTNEED"):
+            return f.read()
+        # (A recording still being written only grows: the mapped part stays readable.)
+        return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+
+
+def _release(data: FileBytes, start: int, end: int) -> None:
+    """Let the mapped pages of bytes ``start:end`` go (read back from the file if touched
+    again, e.g. for a message's line number); nothing for plain bytes."""
+    if isinstance(data, mmap.mmap):
+        page = mmap.PAGESIZE
+        # Whole pages, the first one rounded down: its head was parsed before (or is the
+        # other half's tail, which then reads it back); dropping a page twice is harmless.
+        a, b = start // page * page, end // page * page
+        if b > a:
+            data.madvise(mmap.MADV_DONTNEED, a, b - a)
+
+
+def _chunk_end(data: FileBytes, start: int, end: int) -> int:
+    """Just after the first newline ``CHUNK_BYTES`` past ``start`` (``end`` if none before)."""
+    if end - start <= CHUNK_BYTES:
+        return end
+    nl = data.find(b"\n", start + CHUNK_BYTES, end)
+    return end if nl < 0 else nl + 1
+
+
+def _count_newlines(data: FileBytes, buf: NDArray[np.uint8], start: int, end: int) -> int:
+    """``\\n`` bytes in ``buf[start:end]``, counted chunk by chunk (each let go of)."""
+    n = 0
+    while start < end:
+        stop = _chunk_end(data, start, end)
+        n += int(csv_parse.count_newlines(buf[start:stop]))
+        _release(data, start, stop)
+        start = stop
+    return n
+
+
+def _split_point(data: FileBytes, pos: int) -> int | None:
     """Where the second half of the body starting at ``pos`` begins (just after a newline
     near its middle), or None to parse it in one piece (small, or one CPU)."""
     if not parallel_parse or len(data) - pos < PARALLEL_MIN_BYTES or (os.cpu_count() or 1) < 2:
@@ -469,7 +545,14 @@ def _split_point(data: bytes, pos: int) -> int | None:
     return nl + 1 if 0 <= nl < len(data) - 1 else None
 
 
+def _parallel(rows: int) -> bool:
+    """Whether the per-sensor work after the parse of ``rows`` rows runs in two threads
+    (as the parse: large files, two CPUs, not turned off by ``parallel_parse``)."""
+    return parallel_parse and rows >= PARALLEL_MIN_ROWS and (os.cpu_count() or 1) >= 2
+
+
 def _parse_halves(
+    data: FileBytes,
     buf: NDArray[np.uint8],
     pos: int,
     split: int,
@@ -489,16 +572,25 @@ def _parse_halves(
     """
     results: dict[int, tuple[int, int, int, int, int, int, int]] = {}
 
+    def parse(start: int, end: int, row: int) -> tuple[int, int, int, int, int, int, int]:
+        blank = 0
+        while True:  # in chunks, each let go of once parsed (a mapped file: see _file_bytes)
+            stop = _chunk_end(data, start, end)
+            began = start
+            status, start, row, b, *rest = csv_parse.parse_rows(
+                buf[:stop], start, row, _N_CORE, blob, offsets, vals, codes, starts, flags
+            )
+            blank += b
+            _release(data, began, start)
+            if status != csv_parse.DONE or stop >= end:
+                return (status, start, row, blank, *rest)  # type: ignore[return-value]
+
     def second() -> None:
-        results[1] = csv_parse.parse_rows(
-            buf, split, first_lines, _N_CORE, blob, offsets, vals, codes, starts, flags
-        )
+        results[1] = parse(split, len(buf), first_lines)
 
     worker = threading.Thread(target=second, name="session-reader")
     worker.start()
-    results[0] = csv_parse.parse_rows(
-        buf[:split], pos, 0, _N_CORE, blob, offsets, vals, codes, starts, flags
-    )
+    results[0] = parse(pos, split, 0)
     worker.join()
     if 1 not in results:  # the thread failed (it printed why): scan in one piece instead
         return None
@@ -512,6 +604,6 @@ def _parse_halves(
     return rows0 + end1 - first_lines, blank0 + blank1
 
 
-def _last_line_start(data: bytes) -> int:
+def _last_line_start(data: FileBytes) -> int:
     """Byte offset where the last line of ``data`` starts."""
     return data.rfind(b"\n") + 1
