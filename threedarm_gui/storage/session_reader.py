@@ -46,6 +46,7 @@ import os
 import re
 import threading
 from dataclasses import dataclass, field
+from itertools import repeat
 from pathlib import Path
 from typing import Any
 
@@ -392,35 +393,25 @@ def read_session(
                 problems.warn(at, message)
     del codes, starts, flags, keep  # (only the parsed values are needed from here on)
 
-    def gather(rows: NDArray[np.int64]) -> SensorStream:
-        t, acc, gyr, mag, extra_block = _gather(vals, rows, len(extra_names))
-        extra = {
-            col: extra_block[j]
-            for j, col in enumerate(extra_names)
-            if not np.all(np.isnan(extra_block[j]))
-        }
-        return SensorStream(t=t, acc=acc, gyr=gyr, mag=mag, extra=extra)
-
     def checks(name: str, stream: SensorStream) -> list[str]:
         return check_units(name, stream, aligned=aligned) if unit_checks else []
 
-    # A large file's sensors are gathered, then checked, two at once (two threads: the
-    # gather is compiled without the GIL, the checks' numpy loops release it); the parsed
-    # block is let go before the checks. What they find is reported sensor by sensor, in
-    # the order of one pass.
+    # A large file's sensors are gathered two at once (two threads: the gather is compiled
+    # without the GIL); the parsed block is let go before the checks. The checks run here:
+    # in worker threads, glibc kept their freed temporaries in the threads' arenas (40 MB
+    # more for the rest of an 8-hour session). What they find is reported sensor by
+    # sensor, in the order of one pass.
     todo = {name: rows for name, rows, _ in plans if rows is not None}
     if len(todo) > 1 and _parallel(row):
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(max_workers=2, thread_name_prefix="session-reader") as pool:
-            streams = dict(zip(todo, pool.map(gather, todo.values()), strict=True))
-            del vals
-            found = dict(zip(todo, pool.map(checks, todo, streams.values()), strict=True))
+            views = pool.map(_stream_of, repeat(vals), todo.values(), repeat(extra_names))
+            streams = dict(zip(todo, views, strict=True))
     else:
-        streams, found = {}, {}
-        for name, rows in todo.items():
-            streams[name] = gather(rows)
-            found[name] = checks(name, streams[name])
+        streams = {name: _stream_of(vals, rows, extra_names) for name, rows in todo.items()}
+    del vals
+    found = {name: checks(name, stream) for name, stream in streams.items()}
     for name, _, events in plans:
         for _, at, message in events:
             problems.warn(at, message)
@@ -455,6 +446,19 @@ def _time_steps(
         if same.size:
             repeats.append(same + b.start)
     return -1, np.concatenate(repeats) if repeats else np.zeros(0, dtype=np.int64)
+
+
+def _stream_of(
+    vals: NDArray[np.float64], rows: NDArray[np.int64], extra_names: tuple[str, ...]
+) -> SensorStream:
+    """Rows ``rows`` of the parsed block as a stream; extra columns all NaN left out."""
+    t, acc, gyr, mag, extra_block = _gather(vals, rows, len(extra_names))
+    extra = {
+        col: extra_block[j]
+        for j, col in enumerate(extra_names)
+        if not np.all(np.isnan(extra_block[j]))
+    }
+    return SensorStream(t=t, acc=acc, gyr=gyr, mag=mag, extra=extra)
 
 
 def _gather(
