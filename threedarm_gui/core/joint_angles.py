@@ -284,12 +284,35 @@ def joint_angles(
     if len(blocks) == 1:
         return _angles(qu, ql, side, st)
     # A long session block by block, the held angles carried in ``st`` as between the
-    # chunks of a live session: the same values, temporaries one block long.
+    # chunks of a live session: the same values, temporaries one block long. The ISB
+    # shoulder angles run in a second thread (numpy's loops release the GIL): they hold
+    # ``st.shoulder_plane_deg`` only, the clinical pair its own fields, the elbow nothing.
     out = JointAngles(*(np.empty(n) for _ in ANGLE_COLUMNS))
-    for b in blocks:
-        part = _angles(qu[b], ql[b], side, st)
-        for name, col in out.as_dict().items():
-            col[b] = getattr(part, name)
+
+    def right(q: Array) -> Array:
+        return mirror_to_right(q) if side == "left" else q
+
+    def isb_shoulder() -> None:
+        for b in blocks:
+            out.shoulder_plane[b], out.shoulder_elevation[b], out.shoulder_rotation[b] = (
+                shoulder_isb_deg(right(qu[b]), st)
+            )
+
+    def the_rest() -> None:
+        for b in blocks:
+            u, lo = right(qu[b]), right(ql[b])
+            out.elbow_flexion[b], out.elbow_carrying[b], out.forearm_pronation[b] = elbow_isb_deg(
+                u, lo
+            )
+            out.shoulder_flexion[b], out.shoulder_abduction[b] = shoulder_planar_deg(u, st)
+            out.upper_arm_inclination[b] = upper_arm_inclination_deg(u)
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="joint-angles") as pool:
+        shoulder = pool.submit(isb_shoulder)
+        the_rest()
+        shoulder.result()
     return out
 
 
