@@ -222,13 +222,30 @@ def summarise(
     m = np.ones(t.shape, dtype=bool) if mask is None else mask
     tm = t[m]
     step = _MedianStep(tm)
+
+    def reps(v: Array) -> Repetitions:
+        return repetitions(tm, v[m], prominence_deg, step)
+
+    if tm.size >= PARALLEL_MIN_SAMPLES and len(angles) > 1:
+        # A long session's angles two at once: scipy's peak search releases the GIL.
+        from concurrent.futures import ThreadPoolExecutor
+
+        step.of_all()  # once, before the threads
+        with ThreadPoolExecutor(max_workers=2, thread_name_prefix="repetitions") as pool:
+            found = dict(zip(angles, pool.map(reps, angles.values()), strict=True))
+    else:
+        found = {k: reps(v) for k, v in angles.items()}
     return RomSummary(
         label=label,
         t_start_s=float(tm[0]) if tm.size else float("nan"),
         t_end_s=float(tm[-1]) if tm.size else float("nan"),
         rom={k: rom(v[m]) for k, v in angles.items()},
-        repetitions={k: repetitions(tm, v[m], prominence_deg, step) for k, v in angles.items()},
+        repetitions=found,
     )
+
+
+#: Series of at least this many samples look for their repetitions in two threads.
+PARALLEL_MIN_SAMPLES = 1 << 17
 
 
 def normative_comparison(r: Mapping[str, Rom]) -> list[tuple[str, float, float]]:

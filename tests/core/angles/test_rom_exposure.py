@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -194,3 +195,32 @@ def test_protocol_repetitions(side: str) -> None:
     assert counts["shoulder_flexion"] == 2
     assert counts["elbow_flexion"] == 0
     assert s.rom["shoulder_elevation"].max == pytest.approx(90.0, abs=2.0)
+
+
+def test_long_series_find_their_repetitions_in_threads_as_one_by_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from threedarm_gui.core import range_of_motion
+
+    rng = np.random.default_rng(8)
+    t = np.arange(40_000) * 0.01
+    angles = {
+        f"a{i}": 40.0 * np.sin(t * rng.uniform(0.5, 2.0)) + rng.normal(0.0, 1.0, t.size)
+        for i in range(5)
+    }
+    angles["a2"][1000:1500] = np.nan  # a gap: that angle's own time steps
+    mask = t > 3.0
+    monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1 << 40)
+    one = summarise("x", t, angles, mask).to_json()
+    monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1000)
+    calls = []
+    real = range_of_motion.repetitions
+    monkeypatch.setattr(
+        range_of_motion,
+        "repetitions",
+        lambda *a: calls.append(threading.current_thread().name) or real(*a),
+    )
+    threaded = summarise("x", t, angles, mask).to_json()
+    assert len(calls) == 5 and all(name.startswith("repetitions") for name in calls)
+    assert all(one["repetitions"][k]["count"] > 10 for k in angles)
+    assert threaded == one
