@@ -286,26 +286,25 @@ def joint_angles(
     # A long session block by block, the held angles carried in ``st`` as between the
     # chunks of a live session: the same values, temporaries one block long. The ISB
     # shoulder angles run in a second thread (numpy's loops release the GIL): they hold
-    # ``st.shoulder_plane_deg`` only, the clinical pair its own fields, the elbow nothing.
+    # ``st.shoulder_plane_deg`` only, the clinical pair its own fields, the rest nothing.
     out = JointAngles(*(np.empty(n) for _ in ANGLE_COLUMNS))
 
     def right(q: Array) -> Array:
         return mirror_to_right(q) if side == "left" else q
 
-    def isb_shoulder() -> None:
+    def isb_shoulder() -> None:  # (and the inclination: about half of the work each)
         for b in blocks:
-            out.shoulder_plane[b], out.shoulder_elevation[b], out.shoulder_rotation[b] = (
-                shoulder_isb_deg(right(qu[b]), st)
-            )
+            u = right(qu[b])
+            isb = shoulder_isb_deg(u, st)
+            out.shoulder_plane[b], out.shoulder_elevation[b], out.shoulder_rotation[b] = isb
+            out.upper_arm_inclination[b] = upper_arm_inclination_deg(u)
 
     def the_rest() -> None:
         for b in blocks:
             u, lo = right(qu[b]), right(ql[b])
-            out.elbow_flexion[b], out.elbow_carrying[b], out.forearm_pronation[b] = elbow_isb_deg(
-                u, lo
-            )
+            elbow = elbow_isb_deg(u, lo)
+            out.elbow_flexion[b], out.elbow_carrying[b], out.forearm_pronation[b] = elbow
             out.shoulder_flexion[b], out.shoulder_abduction[b] = shoulder_planar_deg(u, st)
-            out.upper_arm_inclination[b] = upper_arm_inclination_deg(u)
 
     from concurrent.futures import ThreadPoolExecutor
 
