@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from threedarm_gui.core import range_of_motion
 from threedarm_gui.core.exposure import exposure, exposure_per_hour
 from threedarm_gui.core.joint_angles import THORAX_NOTE, JointAngles
 from threedarm_gui.core.range_of_motion import (
@@ -54,7 +55,6 @@ def session_metrics(
 ) -> dict[str, Any]:
     """The metrics of a session (module doc); ``tracked`` (N,) marks the samples counted."""
     a = angles.as_dict()
-    whole = summarise("session", t, a, tracked, prominence_deg)
     tt = t[tracked]
     inc = angles.upper_arm_inclination[tracked]
     args = (
@@ -64,8 +64,20 @@ def session_metrics(
         angles.shoulder_abduction[tracked],
         angles.elbow_flexion[tracked],
     )
-    exp = exposure(*args, prominence_deg=prominence_deg)
-    hours = exposure_per_hour(*args)
+    if tt.size >= range_of_motion.PARALLEL_MIN_SAMPLES:
+        # A long session's hours beside its summary (numpy's and scipy's loops release
+        # the GIL): the same figures, sooner.
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="exposure") as pool:
+            per_hour = pool.submit(exposure_per_hour, *args)
+            whole = summarise("session", t, a, tracked, prominence_deg)
+            exp = exposure(*args, prominence_deg=prominence_deg)
+            hours = per_hour.result()
+    else:
+        whole = summarise("session", t, a, tracked, prominence_deg)
+        exp = exposure(*args, prominence_deg=prominence_deg)
+        hours = exposure_per_hour(*args)
     return {
         "duration_s": float(t[-1] - t[0]) if t.size else 0.0,
         "rom_deg": {k: v.to_json() for k, v in whole.rom.items()},

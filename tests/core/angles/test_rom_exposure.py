@@ -224,3 +224,35 @@ def test_long_series_find_their_repetitions_in_threads_as_one_by_one(
     assert len(calls) == 5 and all(name.startswith("repetitions") for name in calls)
     assert all(one["repetitions"][k]["count"] > 10 for k in angles)
     assert threaded == one
+
+
+def test_session_metrics_of_a_long_session_in_threads_as_in_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The hours' exposure beside the summary, the repetitions two at once: the same JSON
+    as with every step one after the other."""
+    from threedarm_gui.core import quaternion as qt
+    from threedarm_gui.core import range_of_motion
+    from threedarm_gui.core.session_metrics import session_metrics
+
+    rng = np.random.default_rng(9)
+    n = 30_000
+    t = np.arange(n) * 0.25  # 2 h 5 min at 4 Hz: three hourly windows
+    qu = qt.from_rotvec(np.cumsum(rng.normal(0.0, 0.05, (n, 3)), axis=0))
+    ql = qt.multiply(qu, qt.from_rotvec(rng.normal(0.0, 0.3, (n, 3))))
+    a = joint_angles(qu, ql)
+    tracked = t >= 10.0
+    monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1 << 40)
+    one = session_metrics(t, a, tracked)
+    monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1000)
+    names = []
+    real = range_of_motion.repetitions
+    monkeypatch.setattr(
+        range_of_motion,
+        "repetitions",
+        lambda *args: names.append(threading.current_thread().name) or real(*args),
+    )
+    threaded = session_metrics(t, a, tracked)
+    assert any(name.startswith("repetitions") for name in names)
+    assert len(one["exposure"]["per_hour"]) == 3
+    assert threaded == one
