@@ -197,6 +197,23 @@ def test_protocol_repetitions(side: str) -> None:
     assert s.rom["shoulder_elevation"].max == pytest.approx(90.0, abs=2.0)
 
 
+def _threads_of_repetitions(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """Turn the threads on for series of 1000 samples and up; the returned list fills with
+    the name of the thread of each ``repetitions`` call."""
+    from threedarm_gui.core import range_of_motion
+
+    monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1000)
+    names: list[str] = []
+    real = range_of_motion.repetitions
+
+    def spy(*args: object) -> object:
+        names.append(threading.current_thread().name)
+        return real(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(range_of_motion, "repetitions", spy)
+    return names
+
+
 def test_long_series_find_their_repetitions_in_threads_as_one_by_one(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -212,14 +229,7 @@ def test_long_series_find_their_repetitions_in_threads_as_one_by_one(
     mask = t > 3.0
     monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1 << 40)
     one = summarise("x", t, angles, mask).to_json()
-    monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1000)
-    calls = []
-    real = range_of_motion.repetitions
-    monkeypatch.setattr(
-        range_of_motion,
-        "repetitions",
-        lambda *a: calls.append(threading.current_thread().name) or real(*a),
-    )
+    calls = _threads_of_repetitions(monkeypatch)
     threaded = summarise("x", t, angles, mask).to_json()
     assert len(calls) == 5 and all(name.startswith("repetitions") for name in calls)
     assert all(one["repetitions"][k]["count"] > 10 for k in angles)
@@ -244,14 +254,7 @@ def test_session_metrics_of_a_long_session_in_threads_as_in_one(
     tracked = t >= 10.0
     monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1 << 40)
     one = session_metrics(t, a, tracked)
-    monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1000)
-    names = []
-    real = range_of_motion.repetitions
-    monkeypatch.setattr(
-        range_of_motion,
-        "repetitions",
-        lambda *args: names.append(threading.current_thread().name) or real(*args),
-    )
+    names = _threads_of_repetitions(monkeypatch)
     threaded = session_metrics(t, a, tracked)
     assert any(name.startswith("repetitions") for name in names)
     assert len(one["exposure"]["per_hour"]) == 3
