@@ -505,7 +505,9 @@ def _file_bytes(path: Path) -> FileBytes:
         size = os.fstat(f.fileno()).st_size
         if size == 0 or size < PARALLEL_MIN_BYTES or not hasattr(mmap, "MADV_DONTNEED"):
             return f.read()
-        # (A recording still being written only grows: the mapped part stays readable.)
+        # A recording still being written only grows: the mapped part stays readable. (A
+        # file cut shorter while mapped would fault on the cut pages; recover_session
+        # cuts only a partial last line, and before its own read.)
         return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
 
 
