@@ -1,7 +1,8 @@
 """Read and validate a raw session ``NAME.csv`` (+ ``NAME.json``) — docs/session-format.md.
 
-One compiled pass (``csv_parse.parse_rows``) parses the whole file; line numbers are
-worked out only when something is wrong. What happens with each kind of problem:
+One compiled pass (``csv_parse.parse_rows``) parses the whole file (a large one through a
+memory map, in two halves at once and in chunks whose pages are let go once parsed); line
+numbers are worked out only when something is wrong. What happens with each kind of problem:
 
 Refused (``SessionFormatError``, a ``ValueError`` whose ``str()`` is
 ``NAME.csv:LINE: reason``):
