@@ -59,6 +59,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core import second_thread
 from threedarm_gui.core.row_blocks import row_blocks
 
 Array = NDArray[np.float64]
@@ -283,6 +284,13 @@ def joint_angles(
     blocks = list(row_blocks(n))
     if len(blocks) == 1:
         return _angles(qu, ql, side, st)
+    if not second_thread.allowed():
+        out = JointAngles(*(np.empty(n) for _ in ANGLE_COLUMNS))
+        for b in blocks:
+            part = _angles(qu[b], ql[b], side, st)
+            for name, col in out.as_dict().items():
+                col[b] = getattr(part, name)
+        return out
     # A long session block by block, the held angles carried in ``st`` as between the
     # chunks of a live session: the same values, temporaries one block long. The ISB
     # shoulder angles run in a second thread (numpy's loops release the GIL): they hold

@@ -25,6 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import find_peaks, peak_widths
 
+from threedarm_gui.core import second_thread
+
 Array = NDArray[np.float64]
 
 #: Citation of ``NORMATIVE_ROM_DEG`` (shown in reports).
@@ -226,7 +228,7 @@ def summarise(
     def reps(v: Array) -> Repetitions:
         return repetitions(tm, v[m], prominence_deg, step)
 
-    if tm.size >= PARALLEL_MIN_SAMPLES and len(angles) > 1:
+    if tm.size >= PARALLEL_MIN_SAMPLES and len(angles) > 1 and second_thread.allowed():
         # A long session's angles two at once: scipy's peak search releases the GIL.
         from concurrent.futures import ThreadPoolExecutor
 

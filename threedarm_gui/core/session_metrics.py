@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from threedarm_gui.core import range_of_motion
+from threedarm_gui.core import range_of_motion, second_thread
 from threedarm_gui.core.exposure import exposure, exposure_per_hour
 from threedarm_gui.core.joint_angles import THORAX_NOTE, JointAngles
 from threedarm_gui.core.range_of_motion import (
@@ -64,7 +64,7 @@ def session_metrics(
         angles.shoulder_abduction[tracked],
         angles.elbow_flexion[tracked],
     )
-    if tt.size >= range_of_motion.PARALLEL_MIN_SAMPLES:
+    if tt.size >= range_of_motion.PARALLEL_MIN_SAMPLES and second_thread.allowed():
         # A long session's hours beside its summary (numpy's and scipy's loops release
         # the GIL): the same figures, sooner.
         from concurrent.futures import ThreadPoolExecutor

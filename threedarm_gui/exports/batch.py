@@ -291,10 +291,13 @@ Progress = Callable[[int, int, dict[str, Any]], None]
 
 def _one_reader_thread() -> None:
     """Worker start: the pool already keeps every core busy, so a worker's reader parses in
-    one thread (two per worker would only compete for the same cores)."""
+    one thread and its angles and metrics use no second thread (two per worker would only
+    compete for the same cores)."""
+    from threedarm_gui.core import second_thread
     from threedarm_gui.storage import session_reader
 
     session_reader.parallel_parse = False
+    second_thread.enabled = False
 
 
 def run_local(

@@ -197,7 +197,8 @@ def test_a_long_series_in_blocks_gives_the_one_piece_angles(
     )
     ql = qt.multiply(qu, qt.from_rotvec(rng.normal(0.0, 0.5, (n, 3))))
     monkeypatch.setattr(row_blocks, "BLOCK_ROWS", 4096)
-    for side in ("right", "left"):
+    for side, second_thread in (("right", True), ("left", True), ("right", False)):
+        monkeypatch.setattr(ja.second_thread, "allowed", lambda on=second_thread: on)
         whole = ja._angles(qu, ql, side, AngleState())
         blocked = joint_angles(qu, ql, side)
         assert len(list(row_blocks.row_blocks(n))) == 5

@@ -200,9 +200,10 @@ def test_protocol_repetitions(side: str) -> None:
 def _threads_of_repetitions(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """Turn the threads on for series of 1000 samples and up; the returned list fills with
     the name of the thread of each ``repetitions`` call."""
-    from threedarm_gui.core import range_of_motion
+    from threedarm_gui.core import range_of_motion, second_thread
 
     monkeypatch.setattr(range_of_motion, "PARALLEL_MIN_SAMPLES", 1000)
+    monkeypatch.setattr(second_thread, "allowed", lambda: True)  # (on one CPU too)
     names: list[str] = []
     real = range_of_motion.repetitions
 
