@@ -15,12 +15,17 @@ from threedarm_gui.tracking import kernel_warmup
 
 PROBE = """
 import json
-from threedarm_gui.core import arm_ekf
+from threedarm_gui.core import arm_ekf, interp_rows
 from threedarm_gui.core.warmup import compile_tracking_kernels
 compile_tracking_kernels()
 out = {}
-for name in ("ekf_step", "ekf_run", "rederive_magnetic_references", "first_hard_iron_solution"):
-    st = getattr(arm_ekf, name).stats
+kernels = {
+    name: getattr(arm_ekf, name)
+    for name in ("ekf_step", "ekf_run", "rederive_magnetic_references", "first_hard_iron_solution")
+}
+kernels["interp_columns"] = interp_rows.interp_columns  # a long session's pairing
+for name, kernel in kernels.items():
+    st = kernel.stats
     out[name] = [sum(st.cache_hits.values()), sum(st.cache_misses.values())]
 print(json.dumps(out))
 """
