@@ -73,7 +73,8 @@ def session_angles(args: argparse.Namespace) -> SessionAngles:
     """Read, track and compute the angles of ``args.session`` (options of ``process``)."""
     from threedarm_gui.cli.cmd_process import track_with_doubt
 
-    session, result, doubtful = track_with_doubt(args)
+    # The streams are kept only for finding the swing's end below.
+    session, result, doubtful = track_with_doubt(args, keep_streams=args.calibration == "swing")
     codes = validity.sample_validity(result.step_flags, result.outlier, doubtful)
     side = result.calibration.side
     meta, warnings = dict(session.meta), list(session.warnings)

@@ -40,7 +40,7 @@ def tracked_from_args(args: argparse.Namespace) -> Any:
     from threedarm_gui.cli.cmd_process import track_with_doubt
     from threedarm_gui.exports.tracked import TrackedSession
 
-    session, result, doubtful = track_with_doubt(args)
+    session, result, doubtful = track_with_doubt(args, keep_streams=False)
     for w in session.warnings:
         print(f"threedarm {args.command}: warning: {w}")
     return TrackedSession(

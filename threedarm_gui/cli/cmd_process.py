@@ -96,7 +96,7 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     prog = "threedarm process"
-    session, result, doubtful = track_with_doubt(args)
+    session, result, doubtful = track_with_doubt(args, keep_streams=False)
     codes = validity.sample_validity(result.step_flags, result.outlier, doubtful)
     write_result(args.output, result, source=args.session, filter_name=args.filter, codes=codes)
     for w in session.warnings:
@@ -114,9 +114,13 @@ def track(args: argparse.Namespace) -> tuple[Session, ProcessResult]:
     return session, result
 
 
-def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, bool]:
+def track_with_doubt(
+    args: argparse.Namespace, *, keep_streams: bool = True
+) -> tuple[Session, ProcessResult, bool]:
     """:func:`track`, and whether the calibration is doubtful (a swing whose heading could
-    not be refined from the elbow)."""
+    not be refined from the elbow). ``keep_streams`` False: the returned session's streams
+    are emptied once the samples are paired (for callers that need only its metadata and
+    warnings: a long session's readings then do not stay in memory while the EKF runs)."""
     from threedarm_gui.storage import read_session
 
     session = read_session(args.session)
@@ -178,7 +182,7 @@ def track_with_doubt(args: argparse.Namespace) -> tuple[Session, ProcessResult, 
         )
         setup = tracking_setup(session.streams, cfg, imu_calibrated, self_calibrate)
         refinement, gyro = setup.heading, setup.gyro
-        result = process_session(session.streams, setup.config)
+        result = process_session(session.streams, setup.config, release_inputs=not keep_streams)
     except (SessionConfigError, StillPoseError) as exc:
         raise UserError(f"{args.session}: {exc}") from None
     if gyro is not None:

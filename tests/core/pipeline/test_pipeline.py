@@ -121,3 +121,19 @@ def test_shaking_without_turning_during_the_still_pose_is_named() -> None:
     )
     with pytest.raises(StillPoseError, match=r"moved .*acceleration spread"):
         process_session(res.streams, TrackerConfig())
+
+
+def test_released_inputs_track_the_same_and_are_let_go(protocol) -> None:
+    import gc
+    import weakref
+
+    kept = process_session(protocol.streams, TrackerConfig())
+    streams = {k: SensorStream(s.t.copy(), s.acc.copy(), s.gyr.copy(), s.mag.copy())
+               for k, s in protocol.streams.items()}  # fmt: skip
+    acc_ref = weakref.ref(streams["upper"].acc)
+    given = process_session(streams, TrackerConfig(), release_inputs=True)
+    assert streams == {}
+    gc.collect()
+    assert acc_ref() is None, "the readings handed over are still held"
+    for name in ("t", "elbow", "wrist", "q_upper", "q_lower", "step_flags"):
+        assert np.array_equal(getattr(given, name), getattr(kept, name)), name
