@@ -819,14 +819,12 @@ def _compensate_motion(
     if _heading_lost(aux, params, 1):
         sigma_l = 2.0 * math.sqrt(max(0.0, _heading_variance(x, p, 1)))
     elbow = own_u and not _heading_lost(aux, params, 0) and sigma_l <= LOST_COMPENSATE_RAD
-    if own_u:
-        dw_u = v_scale(v_sub(w_u, _load3(aux, Aux.PREV_W)), 1.0 / dt)
-        r_u = _load3(calib, Calib.R_U)
-        f_u = v_sub(f_u, v_add(v_cross(dw_u, r_u), v_cross(w_u, v_cross(w_u, r_u))))
     # The elbow's acceleration (upper-arm frame), known from the upper arm alone.
     a_e = (0.0, 0.0, 0.0)
     if own_u:
         dw_u = v_scale(v_sub(w_u, _load3(aux, Aux.PREV_W)), 1.0 / dt)
+        r_u = _load3(calib, Calib.R_U)
+        f_u = v_sub(f_u, v_add(v_cross(dw_u, r_u), v_cross(w_u, v_cross(w_u, r_u))))
         e_u = _load3(calib, Calib.ELBOW)
         a_e = v_add(v_cross(dw_u, e_u), v_cross(w_u, v_cross(w_u, e_u)))
     # What of the elbow's acceleration cannot be removed from the forearm's reading: its

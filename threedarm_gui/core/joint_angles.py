@@ -284,17 +284,11 @@ def joint_angles(
     blocks = list(row_blocks(n))
     if len(blocks) == 1:
         return _angles(qu, ql, side, st)
-    if not second_thread.allowed():
-        out = JointAngles(*(np.empty(n) for _ in ANGLE_COLUMNS))
-        for b in blocks:
-            part = _angles(qu[b], ql[b], side, st)
-            for name, col in out.as_dict().items():
-                col[b] = getattr(part, name)
-        return out
     # A long session block by block, the held angles carried in ``st`` as between the
     # chunks of a live session: the same values, temporaries one block long. The ISB
-    # shoulder angles run in a second thread (numpy's loops release the GIL): they hold
-    # ``st.shoulder_plane_deg`` only, the clinical pair its own fields, the rest nothing.
+    # shoulder angles run in a second thread where allowed (numpy's loops release the
+    # GIL): they hold ``st.shoulder_plane_deg`` only, the clinical pair its own fields,
+    # the rest nothing.
     out = JointAngles(*(np.empty(n) for _ in ANGLE_COLUMNS))
 
     def right(q: Array) -> Array:
@@ -314,6 +308,10 @@ def joint_angles(
             out.elbow_flexion[b], out.elbow_carrying[b], out.forearm_pronation[b] = elbow
             out.shoulder_flexion[b], out.shoulder_abduction[b] = shoulder_planar_deg(u, st)
 
+    if not second_thread.allowed():
+        isb_shoulder()
+        the_rest()
+        return out
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="joint-angles") as pool:
