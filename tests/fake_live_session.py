@@ -51,6 +51,10 @@ class FakeLive(FakeSession):
     def __init__(self) -> None:
         super().__init__()
         self.updates: list[Any] = []
+        self.factories: list[Any] = []
+
+    def set_tracker_factory(self, factory: Any) -> None:
+        self.factories.append(factory)
 
     def update_calibration(self, calibration: Any, factory: Any) -> None:
         self.updates.append(calibration)

@@ -26,6 +26,8 @@ from threedarm_gui.core.still_pose import StillPoseError
 from threedarm_gui.core.tracking_setup import tracking_setup
 
 if TYPE_CHECKING:
+    from threedarm_gui.core.body_calibration import BodyCalibration
+    from threedarm_gui.core.samples import SensorStream
     from threedarm_gui.storage import Session
 
 #: The pose columns, then the validity code of each sample (``core.validity.Validity``).
@@ -144,6 +146,7 @@ def track_with_doubt(
     except SessionConfigError as exc:
         raise UserError(f"{args.session}: {exc}") from None
     calib = None
+    swing_again = None
     doubtful = False
     prog = f"threedarm {getattr(args, 'command', None) or 'process'}"  # angles, metrics, ...
     if need:
@@ -166,6 +169,11 @@ def track_with_doubt(
                 f"{args.session}: {res.reason or 'the swing calibration failed; record it again'}"
             )
         calib = res.calibration
+
+        def swing_again(turned: dict[str, SensorStream]) -> BodyCalibration | str:
+            again = calibrate_swing(turned, upper_length_m=lu, lower_length_m=ll, side=side)
+            return again.calibration or again.reason or "the swing calibration failed"
+
         if res.elbow_axis is not None and not res.elbow_axis.ok:
             doubtful = True
             _warn(f"{prog}: warning: heading not refined: {res.elbow_axis.reason}")
@@ -180,13 +188,17 @@ def track_with_doubt(
             still_s=args.still,
             lengths_required=need,
         )
-        setup = tracking_setup(session.streams, cfg, imu_calibrated, self_calibrate)
+        setup = tracking_setup(
+            session.streams, cfg, imu_calibrated, self_calibrate, swing_again=swing_again
+        )
         refinement, gyro = setup.heading, setup.gyro
         result = process_session(session.streams, setup.config, release_inputs=not keep_streams)
     except (SessionConfigError, StillPoseError) as exc:
         raise UserError(f"{args.session}: {exc}") from None
     if gyro is not None:
         result.gyro_self_calibration = gyro.to_json()
+        if setup.swing_lengths is not None:
+            result.gyro_self_calibration["swing_lengths"] = setup.swing_lengths
     if accel is not None:
         result.accel_self_calibration = accel.to_json()
     if refinement is not None:

@@ -6,22 +6,29 @@ the wizard's accepted one (``apply``), and the headings refined from the elbow a
 or a still-pose calibration (``LiveElbowRefinement``, started here, taken over by the
 running tracker without a restart), and the gyros' scale errors fitted from the
 magnetometer beside that refinement (taken over the same way, kept when the headings are
-refined after them), and the accelerometers' errors fitted from the arm's motion (the
-calibration turned to the corrected readings, which the tracker then corrects; kept the same
-way). A calibration is forgotten when new sensors connect.
+refined after them; after a swing calibration, its lengths are then found again on the
+corrected gyros, in a worker thread, and taken over the same way), and the accelerometers'
+errors fitted from the arm's motion (the calibration turned to the corrected readings, which
+the tracker then corrects; kept the same way). A calibration is forgotten when new sensors
+connect.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-from PySide6.QtCore import QObject, Signal
+import shiboken6
+from PySide6.QtCore import QObject, QTimer, Signal
 
 from threedarm_gui.core.accel_self_calibration import AccelFit, accel_corrected_calibration
 from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.calibration_session.outcome import LengthsAgain
 from threedarm_gui.core.calibration_session.report_json import REFINEMENT_KEY, wants_refinement
+from threedarm_gui.core.tracking_setup import LEVER_FIELDS
 from threedarm_gui.storage.calibration_store import CalibrationStore
 from threedarm_gui.tracking.sample_queue import Tracker
 from threedarm_gui.ui.elbow_refinement_live import LiveElbowRefinement
@@ -31,6 +38,10 @@ from threedarm_gui.ui.live_session import LiveSession
 GYRO_KEY = "gyro_self_calibration"
 #: ... and the accelerometer self-calibration's.
 ACCEL_KEY = "accel_self_calibration"
+#: ... and that of a swing's lengths found again on the corrected gyros.
+LENGTHS_KEY = "swing_lengths_corrected_gyros"
+
+log = logging.getLogger(__name__)
 
 TrackerFactoryFor = Callable[[BodyCalibration | None], Callable[[], Tracker]]
 
@@ -41,6 +52,7 @@ class CalibrationState(QObject):
     progress = Signal(str)  # the refinement's progress (a status line)
     notice = Signal(str)  # the refinement's result, or why it gave up
     error = Signal(str)
+    lengths_changed = Signal(float, float)  # upper arm, forearm (m), taken over while tracking
 
     def __init__(
         self, live: LiveSession, factory_for: TrackerFactoryFor, parent: QObject | None = None
@@ -53,6 +65,17 @@ class CalibrationState(QObject):
         self.store: CalibrationStore | None = None  # the wizard's saved calibrations
         self._own_still_pose = False  # the calibration is the tracker's own still pose
         self._accel_fits: dict[str, AccelFit] = {}  # applied to the current calibration
+        # A swing's lengths again once the gyros are corrected: what finds them, the run
+        # (with the epoch it was started in: a newer calibration drops its result), and the
+        # lengths found (kept when the headings are refined after them).
+        self._lengths_again: LengthsAgain | None = None
+        self._lengths_run: tuple[Future[Any], int] | None = None
+        self._lever: dict[str, Any] = {}
+        self._epoch = 0
+        self._executor: ThreadPoolExecutor | None = None
+        self._poll = QTimer(self)
+        self._poll.setInterval(50)
+        self._poll.timeout.connect(self._check_lengths)
         self.refinement = LiveElbowRefinement(live, parent=self)
         self.refinement.status_changed.connect(self.progress)
         self.refinement.refined.connect(self._on_heading_refined)
@@ -66,15 +89,32 @@ class CalibrationState(QObject):
         self.calibration = None
         self.quality = None
         self._accel_fits = {}
+        self._new_epoch(None)
         self.refinement.stop()
 
-    def apply(self, calibration: BodyCalibration, quality: dict[str, Any] | None) -> None:
+    def close(self) -> None:
+        """Stop the lengths' worker thread (the window closes)."""
+        self._new_epoch(None)
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = None
+
+    def apply(
+        self,
+        calibration: BodyCalibration,
+        quality: dict[str, Any] | None,
+        *,
+        lengths_again: LengthsAgain | None = None,
+    ) -> None:
         """Track with ``calibration`` from now on (a new tracker); ``quality`` goes into the
-        sidecar beside it. A swing calibration not yet refined starts the refinement."""
+        sidecar beside it. A swing calibration not yet refined starts the refinement.
+        ``lengths_again``: the swing's lengths found again, run once the gyro
+        self-calibration corrects a gyro (:attr:`Outcome.lengths_again`)."""
         self.calibration = calibration
         self.quality = quality
         self._own_still_pose = False
         self._accel_fits = {}
+        self._new_epoch(lengths_again)
         self.live.set_tracker_factory(self._factory_for(calibration))
         self._sync_sidecar()
         if wants_refinement(calibration, quality):
@@ -105,6 +145,7 @@ class CalibrationState(QObject):
         if own:
             self.quality = None  # the tracker's own still-pose calibration
             self._accel_fits = {}
+            self._new_epoch(None)
         self.calibration = calibration
         self._sync_sidecar()
         if own and wants_refinement(calibration, None):
@@ -116,6 +157,8 @@ class CalibrationState(QObject):
         quality = dict(self.quality or {})
         quality[REFINEMENT_KEY] = report
         calibration = self._with_gyro_matrices(calibration)
+        if self._lever:  # found on the corrected gyros after the refiner started
+            calibration = dataclasses.replace(calibration, **self._lever)
         # The refiner started from the calibration before the accelerometer fit, if any.
         calibration = accel_corrected_calibration(calibration, self._accel_fits)
         # Same sensors, same mounting, better heading: the running tracker takes it over
@@ -170,6 +213,56 @@ class CalibrationState(QObject):
             for name, fit in report.items() if fit.get("applied")
         )  # fmt: skip
         self.notice.emit(f"Gyro scale errors found from the magnetometer and removed: {sizes}.")
+        self._start_lengths()
+
+    # -- a swing's lengths on the corrected gyros ---------------------------------------------
+    def _new_epoch(self, lengths_again: LengthsAgain | None) -> None:
+        """A new calibration: a run of the last one's lengths is dropped."""
+        self._epoch += 1
+        self._lengths_again = lengths_again
+        self._lengths_run = None
+        self._lever = {}
+        if shiboken6.isValid(self._poll):  # the window may already be deleted at shutdown
+            self._poll.stop()
+
+    def _start_lengths(self) -> None:
+        find, cal = self._lengths_again, self.calibration
+        if find is None or cal is None:
+            return
+        self._lengths_again = None  # once per calibration
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(1, thread_name_prefix="swing-lengths")
+        self._lengths_run = (self._executor.submit(find, cal), self._epoch)
+        self._poll.start()
+
+    def _check_lengths(self) -> None:
+        run = self._lengths_run
+        if run is None or not run[0].done():
+            return
+        self._poll.stop()
+        self._lengths_run = None
+        fut, epoch = run
+        cal = self.calibration
+        if epoch != self._epoch or cal is None:
+            return
+        try:
+            found, report = fut.result()
+        except Exception as exc:  # optional: the lengths of the swing are kept
+            log.exception("the swing's lengths on the corrected gyros failed")
+            self.notice.emit(f"Segment lengths not found again ({type(exc).__name__}: {exc}).")
+            return
+        if not report.get("applied"):
+            log.info("swing lengths on the corrected gyros: %s", report)
+            return
+        self._lever = {k: getattr(found, k) for k in LEVER_FIELDS}
+        self._take_over(dataclasses.replace(cal, **self._lever), LENGTHS_KEY, report)
+        self.lengths_changed.emit(float(found.upper_length_m), float(found.lower_length_m))
+        self.notice.emit(
+            "Segment lengths found again on the corrected gyros: upper arm "
+            f"{100 * found.upper_length_m:.1f} cm (was {100 * report['upper_length_m']:.1f}), "
+            f"forearm {100 * found.lower_length_m:.1f} cm "
+            f"(was {100 * report['lower_length_m']:.1f})."
+        )
 
     def _on_accel_calibrated(self, fits: dict[str, AccelFit], report: dict[str, Any]) -> None:
         cal = self.calibration

@@ -39,6 +39,7 @@ from PySide6.QtWidgets import (
 from threedarm_gui import __version__
 from threedarm_gui.core import pose_layout as col
 from threedarm_gui.core.body_calibration import BodyCalibration
+from threedarm_gui.core.calibration_session.outcome import LengthsAgain
 from threedarm_gui.core.segment_lengths import (
     DEFAULT_LOWER_LENGTH_M,
     DEFAULT_UPPER_LENGTH_M,
@@ -117,6 +118,7 @@ class MainWindow(QMainWindow):
         self.calibration_state = CalibrationState(self.live, self._make_tracker_factory, self)
         self.calibration_state.progress.connect(self._on_refinement_progress)
         self.calibration_state.notice.connect(self._on_calibration_notice)
+        self.calibration_state.lengths_changed.connect(self._on_lengths_changed)
         self.calibration_state.error.connect(self.show_error)
         self._wizard: Any = None
 
@@ -555,16 +557,18 @@ class MainWindow(QMainWindow):
         *,
         subject_code: str,
         store: CalibrationStore,
+        lengths_again: LengthsAgain | None = None,
     ) -> None:
         """The wizard's accepted calibration: show its subject, side and lengths, keep its
-        store (a heading refined later is saved there too), and track with it."""
+        store (a heading refined later is saved there too), and track with it;
+        ``lengths_again``: a swing's lengths found again once the gyros are corrected."""
         remember_subject_code(subject_code)
         self.subject_edit.setText(subject_code)
         self.side_box.setCurrentText(calibration.side)
         self.upper_len.setValue(calibration.upper_length_m)
         self.lower_len.setValue(calibration.lower_length_m)
         self.calibration_state.store = store
-        self.apply_calibration(calibration, quality)
+        self.apply_calibration(calibration, quality, lengths_again=lengths_again)
 
     def set_side(self, side: str) -> None:
         """Track the ``right`` or ``left`` arm from now on."""
@@ -575,11 +579,24 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(message, timeout_ms)
 
     def apply_calibration(
-        self, calibration: BodyCalibration, quality: dict[str, Any] | None = None
+        self,
+        calibration: BodyCalibration,
+        quality: dict[str, Any] | None = None,
+        *,
+        lengths_again: LengthsAgain | None = None,
     ) -> None:
         """Track with ``calibration`` from now on; ``quality`` (the wizard's report) goes
         into the sidecar next to it."""
-        self.calibration_state.apply(calibration, quality)
+        self.calibration_state.apply(calibration, quality, lengths_again=lengths_again)
+
+    def _on_lengths_changed(self, upper_m: float, lower_m: float) -> None:
+        """The calibration's lengths changed while tracking: show them (without the boxes'
+        restart of the tracker, which took the new lengths over already)."""
+        for box, value in ((self.upper_len, upper_m), (self.lower_len, lower_m)):
+            box.blockSignals(True)
+            box.setValue(value)
+            box.blockSignals(False)
+        self.save_settings()
 
     def _on_refinement_progress(self, message: str) -> None:
         self.sensors_panel.show_notice(message)
@@ -775,6 +792,7 @@ class MainWindow(QMainWindow):
         self.lsl.close()
         self.task_markers.close()
         self.elbow_refinement.close()
+        self.calibration_state.close()
         await self.live.shutdown()
         gui_gc.collector().release(self)  # the worker threads have stopped
 

@@ -64,6 +64,25 @@ def test_swing_calibration_from_the_command_line_meets_the_targets(
     capsys.readouterr()
 
 
+def test_the_lengths_come_from_the_self_calibrated_gyros(tmp_path: Path) -> None:
+    """Datasheet gyro scale errors: the lengths OUT.json gives are those of the swing on
+    the corrected gyros, and the gyro report says what they were before."""
+    args = ("--free-after", "--duration", "80", "--realistic", "imu")
+    x = _simulate(tmp_path, *args, seed=312, lengths_known=True)
+    sim = json.loads(x.with_suffix(".json").read_text())
+    x = _simulate(tmp_path, *args, seed=312)  # the same file, the lengths not given
+    out = tmp_path / "out.csv"
+    assert main(["process", str(x), "-o", str(out), "--calibration", "swing"]) == 0
+    cal = json.loads(out.with_suffix(".json").read_text())
+    rep = cal["gyro_self_calibration"]["swing_lengths"]
+    assert rep["applied"] is True
+    for seg in ("upper", "lower"):
+        assert cal[f"{seg}_length_m"] == rep[f"{seg}_length_m_corrected_gyros"]
+        after = abs(cal[f"{seg}_length_m"] - sim[f"{seg}_length_m"])
+        before = abs(rep[f"{seg}_length_m"] - sim[f"{seg}_length_m"])
+        assert after < 0.003 and after < before, (seg, before, after)
+
+
 def test_given_lengths_are_kept(tmp_path: Path) -> None:
     x = _simulate(tmp_path, lengths_known=True)
     out = tmp_path / "out.csv"

@@ -168,6 +168,9 @@ def test_good_swing_execution_ends_in_tracking_with_estimated_lengths(
         await accept_and_track(window, wiz)
         assert window.subject_edit.text() == "S01"
         assert abs(window.upper_len.value() - cal.upper_length_m) < 1e-3
+        # The swing's lengths wait for the gyro self-calibration to be found again.
+        assert out.lengths_again is not None
+        assert window.calibration_state._lengths_again is out.lengths_again
 
         # Recorded sessions keep the calibration and its quality report in the sidecar.
         window.toggle_recording()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -65,12 +66,21 @@ CHECK_TITLES: dict[str, str] = {
 }
 
 
+#: A swing's lengths found again: the calibration (with gyro matrices) in, the calibration
+#: with the new lengths and a JSON report out.
+LengthsAgain = Callable[[BodyCalibration], tuple[BodyCalibration, dict[str, Any]]]
+
+
 @dataclass
 class Outcome:
     """What the result page shows and the sidecar keeps.
 
     ``method``: ``aligned`` | ``swing`` | ``previous``; ``mounting``: ``aligned`` | ``any``;
     ``estimated_*_length_m``: the swing's estimates (NaN when not estimated).
+    ``lengths_again``: for a swing, its lengths found again on corrected gyros: called with
+    the calibration once it has gyro matrices, it returns the calibration with the new
+    lengths and a report (:func:`~threedarm_gui.core.tracking_setup.lever_arms_again` on
+    the swing's recording).
     """
 
     method: str
@@ -80,6 +90,7 @@ class Outcome:
     estimated_upper_length_m: float = math.nan
     estimated_lower_length_m: float = math.nan
     notes: list[str] = field(default_factory=list)
+    lengths_again: LengthsAgain | None = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -277,6 +288,14 @@ def swing_outcome(
     side: str,
 ) -> Outcome:
     """Any orientation: still pose, swing and rest in ``streams``."""
+    from threedarm_gui.core.tracking_setup import lever_arms_again
+
+    def swing(turned: dict[str, SensorStream]) -> BodyCalibration | str:
+        again = calibrate_swing(
+            turned, upper_length_m=upper_length_m, lower_length_m=lower_length_m, side=side
+        )
+        return again.calibration if again.ok and again.calibration else again.reason or "refused"
+
     res = calibrate_swing(
         streams, upper_length_m=upper_length_m, lower_length_m=lower_length_m, side=side
     )
@@ -287,6 +306,7 @@ def swing_outcome(
         res.calibration if res.ok else None,
         res.estimated_upper_length_m,
         res.estimated_lower_length_m,
+        lengths_again=lambda cal: lever_arms_again(streams, cal, swing),
     )
 
 

@@ -29,7 +29,7 @@ from threedarm_gui.core.calibration_session import session as cs
 from threedarm_gui.core.calibration_session.live_signals import (
     Identification,
 )
-from threedarm_gui.core.calibration_session.outcome import Outcome
+from threedarm_gui.core.calibration_session.outcome import LengthsAgain, Outcome
 from threedarm_gui.core.calibration_session.session import CalibrationSession, SubjectSettings
 from threedarm_gui.core.samples import ImuSample
 from threedarm_gui.core.segment_lengths import DEFAULT_LOWER_LENGTH_M, DEFAULT_UPPER_LENGTH_M
@@ -112,6 +112,7 @@ class WizardHost(Protocol):
         *,
         subject_code: str,
         store: CalibrationStore,
+        lengths_again: LengthsAgain | None = None,
     ) -> None: ...
 
     def show_error(self, message: str) -> None: ...
@@ -404,7 +405,10 @@ class CalibrationWizard(QWizard):
         cal = out.calibration
         quality = out.to_json()
         quality["subject_code"] = self.subject_code
-        self.host.use_calibration(cal, quality, subject_code=self.subject_code, store=self.store)
+        self.host.use_calibration(
+            cal, quality, subject_code=self.subject_code, store=self.store,
+            lengths_again=out.lengths_again,
+        )  # fmt: skip
         if out.method != "previous":
             try:
                 self.store.add(self.subject_code, out.mounting, cal, quality)
