@@ -73,3 +73,17 @@ def test_from_matrix_of_many_equals_one_at_a_time() -> None:
     one = np.array([qt.from_matrix(m) for m in r])
     assert _same_bits(many, one)
     assert np.allclose(np.abs(np.sum(many[:3000] * q, axis=1)), 1.0)
+
+
+def test_the_compiled_gyro_integration_is_the_python_loop_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from threedarm_gui.core.swing_calibration import phases
+
+    rng = np.random.default_rng(5)
+    gyr = rng.normal(scale=3.0, size=(phases.INTEGRATE_COMPILED_ROWS + 500, 3))
+    compiled = phases.integrate_gyro(gyr, 0.01)
+    monkeypatch.setattr(phases, "INTEGRATE_COMPILED_ROWS", 10**9)
+    loop = phases.integrate_gyro(gyr, 0.01)
+    assert _same_bits(compiled, loop)
+    assert np.array_equal(compiled[0], qt.IDENTITY)

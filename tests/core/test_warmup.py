@@ -28,6 +28,7 @@ KERNELS = (
     "threedarm_gui.core.screening._bad_rows",
     "threedarm_gui.core.quaternion_rows.multiply_rows",
     "threedarm_gui.core.quaternion_rows.rotate_rows",
+    "threedarm_gui.core.quaternion_rows.integrate_rows",
 )  # fmt: skip
 
 

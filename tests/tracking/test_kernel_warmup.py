@@ -24,6 +24,8 @@ kernels = {
     for name in ("ekf_step", "ekf_run", "rederive_magnetic_references", "first_hard_iron_solution")
 }
 kernels["interp_columns"] = interp_rows.interp_columns  # a long session's pairing
+from threedarm_gui.core import quaternion_rows
+kernels["integrate_rows"] = quaternion_rows.integrate_rows  # a file's gyro integration
 for name, kernel in kernels.items():
     st = kernel.stats
     out[name] = [sum(st.cache_hits.values()), sum(st.cache_misses.values())]

@@ -8,6 +8,8 @@ uses them for arrays of many rows only, so short calls do not import numba.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -45,3 +47,22 @@ def rotate_rows(q: Array, v: Array, out: Array) -> None:
         out[i, 0] = v0 + w * t0 + (y * t2 - z * t1)
         out[i, 1] = v1 + w * t1 + (z * t0 - x * t2)
         out[i, 2] = v2 + w * t2 + (x * t1 - y * t0)
+
+
+@jit
+def integrate_rows(steps: Array, out: Array) -> None:
+    """``out[0] = 1``, ``out[k + 1] = normalize(out[k] ⊗ steps[k])`` for (N, 4) ``steps``
+    and an (N + 1, 4) ``out`` (the loop of ``swing_calibration.phases.integrate_gyro``)."""
+    w, x, y, z = 1.0, 0.0, 0.0, 0.0
+    out[0, 0], out[0, 1], out[0, 2], out[0, 3] = w, x, y, z
+    for k in range(steps.shape[0]):
+        b0, b1, b2, b3 = steps[k, 0], steps[k, 1], steps[k, 2], steps[k, 3]
+        w, x, y, z = (
+            w * b0 - x * b1 - y * b2 - z * b3,
+            w * b1 + x * b0 + y * b3 - z * b2,
+            w * b2 - x * b3 + y * b0 + z * b1,
+            w * b3 + x * b2 - y * b1 + z * b0,
+        )
+        nrm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
+        out[k + 1, 0], out[k + 1, 1], out[k + 1, 2], out[k + 1, 3] = w, x, y, z

@@ -21,6 +21,7 @@ from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.interp_rows import interp_columns
 from threedarm_gui.core.pipeline import ArmTracker, TrackerConfig, process_session
+from threedarm_gui.core.quaternion_rows import integrate_rows
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
 from threedarm_gui.core.segment_lengths import DEFAULT_LOWER_LENGTH_M, DEFAULT_UPPER_LENGTH_M
 
@@ -63,6 +64,8 @@ def compile_tracking_kernels() -> float:
     # A long session's kinematics go through the compiled quaternion loops (short ones not).
     many = np.tile(qt.IDENTITY, (qt.ROWS_COMPILED, 1))
     qt.rotate(qt.multiply(many, many), [0.0, 0.0, -1.0])
+    # A file's refinement and swing calibration integrate the gyros in a compiled loop.
+    integrate_rows(np.tile(qt.IDENTITY, (2, 1)), np.empty((3, 4)))
     # ... and its pairing through the compiled interpolation (the types the pairing passes).
     xp = np.arange(3.0)
     x = np.array([0.5, 1.5])

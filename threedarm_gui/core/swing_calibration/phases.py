@@ -155,6 +155,11 @@ def motion_signals(grid: CommonGrid, p: PhaseParams) -> MotionSignals:
     return MotionSignals(gyro_norm, acc_dev, gravity, moving)
 
 
+#: From this many steps on, :func:`integrate_gyro` runs its loop compiled (a minute at
+#: 100 Hz took 21 ms in Python, and the aligned refinement integrates five such minutes).
+INTEGRATE_COMPILED_ROWS = 1024
+
+
 def integrate_gyro(gyr_rad_s: Array, dt: float) -> Array:
     """Orientation q_0k (N, 4) of the sensor at sample k relative to sample 0 from body rates.
 
@@ -163,6 +168,11 @@ def integrate_gyro(gyr_rad_s: Array, dt: float) -> Array:
     mid = 0.5 * (gyr_rad_s[1:] + gyr_rad_s[:-1])
     steps = qt.from_rotvec(mid * dt)
     out = np.empty((len(gyr_rad_s), 4))
+    if len(steps) >= INTEGRATE_COMPILED_ROWS:
+        from threedarm_gui.core.quaternion_rows import integrate_rows
+
+        integrate_rows(np.ascontiguousarray(steps), out)  # the loop below, bit-identical
+        return out
     out[0] = qt.IDENTITY
     w, x, y, z = 1.0, 0.0, 0.0, 0.0
     for k in range(len(steps)):
