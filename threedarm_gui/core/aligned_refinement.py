@@ -89,12 +89,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.pipeline import STREAMING_FILTERS, TrackerConfig
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.small_least_squares import least_squares_lm
 from threedarm_gui.core.swing_calibration.elbow_refinement import (
     MOVE_ELBOW,
     ElbowAxisLimits,
@@ -398,7 +398,7 @@ def fit_hinge_heading(
             p[free] = q
             return np.concatenate([sw * plane_distance(p), prior_w * p[2:4]])
 
-        sol = least_squares(residuals, x[free], x_scale=scale)
+        sol = least_squares_lm(residuals, x[free], x_scale=scale)
         x[free] = sol.x
         a = np.abs(plane_distance(x))
         sqrt_w = np.sqrt(np.where(a <= huber_rad_s, 1.0, huber_rad_s / np.maximum(a, 1e-12)))

@@ -36,7 +36,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.samples import ImuSample, SensorStream
@@ -213,6 +212,7 @@ def _sym(p: Array) -> Array:
 def fit_accelerometer(means: Array) -> tuple[Array, Array, float]:
     """``S`` (3, 3) symmetric and ``b`` (3,) m/s² so that ``‖S (m − b)‖ = g`` for the still
     means ``m`` (K, 3); returns them and the RMS residual (m/s²)."""
+    from scipy.optimize import least_squares  # imported here: it is slow to import
 
     def resid(p: Array) -> Array:
         c = (means - p[6:9]) @ _sym(p[:6]).T
@@ -291,6 +291,8 @@ def fit_gyroscope(
             ms[j + 1].flat[j] += h
         pred = predicted(ms).reshape(10, -1)
         return np.asarray(((pred[1:] - pred[0]) / h).T)
+
+    from scipy.optimize import least_squares  # imported here: it is slow to import
 
     r = least_squares(resid, np.eye(3).ravel(), jac=jac, method="lm", x_scale=0.01)
     err = np.linalg.norm(r.fun.reshape(-1, 3), axis=1)

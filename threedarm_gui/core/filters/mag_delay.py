@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import uniform_filter1d
+
+from threedarm_gui.core.line_filters import uniform_filter_rows
 
 Array = NDArray[np.float64]
 
@@ -52,8 +53,8 @@ def estimate_mag_delay(ts: float, gyr: Array, mag: Array) -> float:
     # The filters take gyr[i] as the rate from sample i-1 to i, so the rate at sample i
     # on their time base is the mean of gyr[i] and gyr[i+1].
     g_at = 0.5 * (g_ok + np.vstack([g_ok[1:], g_ok[-1:]]))
-    g = uniform_filter1d(g_at, width, axis=0)
-    m = uniform_filter1d(np.where(ok[:, None], mag, 0.0), width, axis=0)
+    g = uniform_filter_rows(g_at, width)
+    m = uniform_filter_rows(np.where(ok[:, None], mag, 0.0), width)
     dm = np.gradient(m, ts, axis=0)
     cost = np.empty(2 * lags + 1)
     for j, lag in enumerate(range(-lags, lags + 1)):

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.swing_calibration.phases import integrate_gyro
@@ -125,6 +124,8 @@ def fit_elbow_axes(
     axis), ``j2_init`` (3,) the forearm's long axis from the still pose (also the prior).
     Raises :class:`CalibrationError` when too few samples show elbow motion.
     """
+    from scipy.optimize import least_squares  # imported here: it is slow to import
+
     n_smooth = max(1, round(SMOOTH_S / dt))
     w_u = moving_average(gyr_upper, n_smooth)
     w_l = moving_average(gyr_lower, n_smooth)

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from threedarm_gui.core.samples import LOWER, UPPER
 from threedarm_gui.core.swing_calibration.signals import CommonGrid, smooth_and_derivative
@@ -230,6 +229,8 @@ def fit_elbow_centre(
         return out
 
     x_scale = np.array([0.05] * 6 + [0.3] * 6)
+    from scipy.optimize import least_squares  # imported here: it is slow to import
+
     sol = least_squares(resid, np.zeros(12), jac=jac, loss="soft_l1", f_scale=0.3, x_scale=x_scale)
     x = sol.x
     e = resid(x)[:n]
@@ -317,6 +318,8 @@ def fit_fixed_point(
 
     x0 = np.zeros(9)
     x_scale = np.array([0.1] * 3 + [0.3] * 3 + [0.03] * 3)
+    from scipy.optimize import least_squares  # imported here: it is slow to import
+
     sol = least_squares(resid, x0, jac=jac, loss="soft_l1", f_scale=0.3, x_scale=x_scale)
     x = sol.x
     e = resid(x)[:n]

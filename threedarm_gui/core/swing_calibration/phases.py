@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import label
 
 from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.line_filters import label_runs
 from threedarm_gui.core.samples import LOWER, UPPER, ImuSample
 from threedarm_gui.core.swing_calibration.signals import (
     SENSORS,
@@ -145,7 +145,7 @@ def motion_signals(grid: CommonGrid, p: PhaseParams) -> MotionSignals:
         gyro_norm[s], acc_dev[s], gravity[s] = w, d, g
         score_off = np.maximum(score_off, np.maximum(w / p.gyro_off_rad_s, d / p.acc_off_m_s2))
         score_on = np.maximum(score_on, np.maximum(w / p.gyro_on_rad_s, d / p.acc_on_m_s2))
-    regions, count = label(score_off >= 1.0)
+    regions, count = label_runs(score_off >= 1.0)
     moving = np.zeros(len(grid.t), dtype=bool)
     min_len = max(1, round(p.min_motion_s / grid.dt))
     for k in range(1, count + 1):

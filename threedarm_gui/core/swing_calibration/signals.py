@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import uniform_filter1d
 
+from threedarm_gui.core.line_filters import correlate_rows, uniform_filter_rows
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
 
 Array = NDArray[np.float64]
@@ -116,7 +116,7 @@ def odd_window(seconds: float, dt: float, minimum: int = 3) -> int:
 
 def moving_average(x: Array, n: int) -> Array:
     """Centred moving average over ``n`` samples along axis 0 (edges use the nearest value)."""
-    out: Array = uniform_filter1d(np.asarray(x, dtype=np.float64), size=n, axis=0, mode="nearest")
+    out: Array = uniform_filter_rows(x, n, mode="nearest")
     return out
 
 
@@ -138,19 +138,17 @@ def smooth_and_derivative(x: Array, dt: float, window_s: float) -> tuple[Array, 
     The same window is used for both so that a signal and its derivative keep the same
     bandwidth when they are combined (ω and ω̇ in the rigid-body relation). The edges are
     the cubic fitted to the first and last window (``scipy.signal.savgol_filter``'s
-    ``mode="interp"``, which it equals to rounding; computed here with numpy and
-    ``scipy.ndimage``, since importing ``scipy.signal`` costs every command a third of a
-    second).
+    ``mode="interp"``, which it equals to rounding; computed here with numpy (``scipy.ndimage``'s
+    correlation, bit for bit, in ``core.line_filters``), since importing ``scipy.signal`` costs
+    every command a third of a second).
     """
-    from scipy.ndimage import correlate1d
-
     x = np.asarray(x, dtype=np.float64)
     n = odd_window(window_s, dt, minimum=5)
     n = min(n, x.shape[0] - (1 - x.shape[0] % 2))
     value, dv = _savgol_rows(n, dt)
     h = n // 2
-    s: Array = correlate1d(x, value[h], axis=0, mode="nearest")
-    d: Array = correlate1d(x, dv[h], axis=0, mode="nearest")
+    s = correlate_rows(x, value[h], mode="nearest")
+    d = correlate_rows(x, dv[h], mode="nearest")
     if x.shape[0] >= n:  # the edges from the first and the last window's cubic
         s[:h], d[:h] = value[:h] @ x[:n], dv[:h] @ x[:n]
         s[-h:], d[-h:] = value[-h:] @ x[-n:], dv[-h:] @ x[-n:]
