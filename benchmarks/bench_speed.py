@@ -22,9 +22,10 @@ load hits both alike), and prints the ratio; e.g. for the previous commit:
 ``git show HEAD~1:threedarm_gui/core/arm_ekf.py > /tmp/old_arm_ekf.py``.
 
 ``--baseline-tree OLD_CHECKOUT`` also runs the long session's ``process`` and ``metrics``
-from another checkout of the package (e.g. ``git worktree add /tmp/old HEAD~3``), each
-right after the current one on the same file, printed as ``(baseline)`` rows, and checks
-that both give the same ``metrics --json`` output and ``process`` CSV byte for byte. The
+and the short session's ``process`` from another checkout of the package (e.g. ``git
+worktree add /tmp/old HEAD~3``), each right after the current one on the same file, printed
+as ``(baseline)`` rows, and checks that both give the same ``metrics --json`` output and
+``process`` CSV byte for byte. The
 8-hour 100 Hz figures: ``--hours 8 --rate 100 --short 0``.
 """
 
@@ -100,8 +101,10 @@ def run_child(
     return wall, usage.ru_utime + usage.ru_stime, peaks[-1] / 1024.0 if peaks else None
 
 
-def best_of(rounds: int, code: str, *args: str) -> tuple[float, float, float | None]:
-    runs = [run_child(code, *args) for _ in range(rounds)]
+def best_of(
+    rounds: int, code: str, *args: str, tree: Path | None = None
+) -> tuple[float, float, float | None]:
+    runs = [run_child(code, *args, tree=tree) for _ in range(rounds)]
     peaks = [r[2] for r in runs if r[2] is not None]
     return min(r[0] for r in runs), min(r[1] for r in runs), max(peaks) if peaks else None
 
@@ -208,7 +211,7 @@ def main() -> None:
     ap.add_argument("--baseline-kernel", type=Path, metavar="OLD.py",
                     help="another arm_ekf.py to time the EKF loop against")  # fmt: skip
     ap.add_argument("--baseline-tree", type=Path, metavar="DIR",
-                    help="another checkout: its long-session commands beside ours")  # fmt: skip
+                    help="another checkout: its commands beside ours")  # fmt: skip
     args = ap.parse_args()
     from threedarm_gui.storage import read_session
 
@@ -227,6 +230,15 @@ def main() -> None:
             rows.append((f"{label}: python + numpy + numba floor", w, c, m, n_short, t_vqf_s))
             w, c, m = best_of(args.rounds, ENTRY, "process", str(short), "-o", out)
             rows.append((f"{label}: threedarm process", w, c, m, n_short, t_vqf_s))
+            if args.baseline_tree is not None:
+                old = str(Path(d) / "short_old.csv")
+                run_child(ENTRY, "process", str(short), "-o", old, tree=args.baseline_tree)
+                w, c, m = best_of(
+                    args.rounds, ENTRY, "process", str(short), "-o", old, tree=args.baseline_tree
+                )
+                rows.append((f"{label}: threedarm process (baseline)", w, c, m, n_short, t_vqf_s))
+                same = Path(out).read_bytes() == Path(old).read_bytes()
+                print(f"{label} process CSV identical to the baseline's: {same}")
             rows.append((f"{label}: VQF updateBatch, both sensors", t_vqf_s, None, None,
                          n_short, t_vqf_s))  # fmt: skip
         src = Path(d) / "long.csv"
