@@ -75,15 +75,22 @@ def test_from_matrix_of_many_equals_one_at_a_time() -> None:
     assert np.allclose(np.abs(np.sum(many[:3000] * q, axis=1)), 1.0)
 
 
-def test_the_compiled_gyro_integration_is_the_python_loop_bit_for_bit(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    from threedarm_gui.core.swing_calibration import phases
+def test_the_compiled_gyro_integration_is_the_product_of_the_steps() -> None:
+    from threedarm_gui.core.swing_calibration.phases import integrate_gyro
 
     rng = np.random.default_rng(5)
-    gyr = rng.normal(scale=3.0, size=(phases.INTEGRATE_COMPILED_ROWS + 500, 3))
-    compiled = phases.integrate_gyro(gyr, 0.01)
-    monkeypatch.setattr(phases, "INTEGRATE_COMPILED_ROWS", 10**9)
-    loop = phases.integrate_gyro(gyr, 0.01)
-    assert _same_bits(compiled, loop)
-    assert np.array_equal(compiled[0], qt.IDENTITY)
+    gyr = rng.normal(scale=3.0, size=(3000, 3))
+    got = integrate_gyro(gyr, 0.01)
+    steps = qt.from_rotvec(0.5 * (gyr[1:] + gyr[:-1]) * 0.01)
+    q = np.array(qt.IDENTITY)
+    want = [q]
+    for step in steps:  # one product at a time, in numpy
+        q = qt.multiply(q, step)
+        q = q / np.linalg.norm(q)
+        want.append(q)
+    assert np.abs(got - np.array(want)).max() < 1e-12
+    assert np.array_equal(got[0], qt.IDENTITY)
+    # A constant rate about one axis: the angle grows linearly.
+    spin = integrate_gyro(np.tile([0.0, 0.0, 1.5], (101, 1)), 0.01)
+    assert np.allclose(2.0 * np.arctan2(spin[:, 3], spin[:, 0]), 1.5 * 0.01 * np.arange(101))
+    assert integrate_gyro(np.zeros((1, 3)), 0.01).tolist() == [list(qt.IDENTITY)]

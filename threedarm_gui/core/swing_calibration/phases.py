@@ -155,37 +155,20 @@ def motion_signals(grid: CommonGrid, p: PhaseParams) -> MotionSignals:
     return MotionSignals(gyro_norm, acc_dev, gravity, moving)
 
 
-#: From this many steps on, :func:`integrate_gyro` runs its loop compiled (a minute at
-#: 100 Hz took 21 ms in Python, and the aligned refinement integrates five such minutes).
-INTEGRATE_COMPILED_ROWS = 1024
-
-
 def integrate_gyro(gyr_rad_s: Array, dt: float) -> Array:
     """Orientation q_0k (N, 4) of the sensor at sample k relative to sample 0 from body rates.
 
-    Midpoint rule with the exact exponential of each step: q_{k+1} = q_k ⊗ exp(½ ω̄ dt).
+    Midpoint rule with the exact exponential of each step: q_{k+1} = q_k ⊗ exp(½ ω̄ dt),
+    normalised after each step; the loop is compiled (``quaternion_rows.integrate_rows``):
+    in Python a minute at 100 Hz took 21 ms, and the aligned refinement integrates five.
     """
-    mid = 0.5 * (gyr_rad_s[1:] + gyr_rad_s[:-1])
-    steps = qt.from_rotvec(mid * dt)
-    out = np.empty((len(gyr_rad_s), 4))
-    if len(steps) >= INTEGRATE_COMPILED_ROWS:
-        from threedarm_gui.core.quaternion_rows import integrate_rows
+    from threedarm_gui.core.quaternion_rows import integrate_rows
 
-        integrate_rows(np.ascontiguousarray(steps), out)  # the loop below, bit-identical
-        return out
-    out[0] = qt.IDENTITY
-    w, x, y, z = 1.0, 0.0, 0.0, 0.0
-    for k in range(len(steps)):
-        b0, b1, b2, b3 = steps[k]
-        w, x, y, z = (
-            w * b0 - x * b1 - y * b2 - z * b3,
-            w * b1 + x * b0 + y * b3 - z * b2,
-            w * b2 - x * b3 + y * b0 + z * b1,
-            w * b3 + x * b2 - y * b1 + z * b0,
-        )
-        nrm = math.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
-        out[k + 1] = (w, x, y, z)
+    mid = 0.5 * (gyr_rad_s[1:] + gyr_rad_s[:-1])
+    steps = qt.from_rotvec(mid * dt).reshape(-1, 4)
+    out = np.empty((len(gyr_rad_s), 4))
+    if len(out):
+        integrate_rows(np.ascontiguousarray(steps), out)
     return out
 
 
