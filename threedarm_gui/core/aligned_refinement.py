@@ -86,6 +86,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,7 +94,7 @@ from numpy.typing import NDArray
 from threedarm_gui.core import quaternion as qt
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.pipeline import STREAMING_FILTERS, TrackerConfig
-from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
+from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
 from threedarm_gui.core.small_least_squares import least_squares_lm
 from threedarm_gui.core.swing_calibration.elbow_refinement import (
     MOVE_ELBOW,
@@ -740,15 +741,56 @@ def aligned_calibration(
 class AlignedHeadingRefiner(ElbowAxisRefiner):
     """Live: :class:`ElbowAxisRefiner`'s buffering and retries with
     :func:`refine_aligned_heading`; feed it the samples from the end of the still pose on
-    (the first ones in the pose)."""
+    (the first ones in the pose).
+
+    As in a file (``core.tracking_setup.refined_again``), the fit runs on the gyros the
+    self-calibration corrected once their matrices are known (:meth:`use_gyro_matrices`):
+    its attempts after that turn the buffered gyro readings (``M g``), and a refinement
+    accepted before is fitted again on its samples turned. The calibration it returns keeps
+    the raw readings' biases (the tracker applies ``ω = M (g − b)``) and no matrices (the
+    caller's calibration has them)."""
 
     kept = "still-pose calibration"
+
+    def __init__(self, calibration: BodyCalibration, **options: Any) -> None:
+        super().__init__(calibration, **options)
+        self.gyro_matrices: dict[str, Array] = {}
+        self._accepted: dict[str, list[ImuSample]] | None = None
 
     def _refine(
         self, calibration: BodyCalibration, streams: dict[str, SensorStream], t_from: float
     ) -> tuple[BodyCalibration, ElbowAxisReport]:
         lim = self.limits if isinstance(self.limits, AlignedHeadingLimits) else None
         return refine_aligned_heading(calibration, streams, t_from, limits=lim)
+
+    def _streams(self, buf: dict[str, list[ImuSample]]) -> dict[str, SensorStream]:
+        out = super()._streams(buf)
+        for name, m in self.gyro_matrices.items():
+            if name in out:
+                out[name] = dataclasses.replace(out[name], gyr=np.asarray(out[name].gyr) @ m.T)
+        return out
+
+    def _refined_on(self, buf: dict[str, list[ImuSample]]) -> None:
+        if not self.gyro_matrices:  # kept to be fitted again once the matrices are known
+            self._accepted = buf
+
+    def use_gyro_matrices(self, matrices: dict[str, Array]) -> bool:
+        """Fit on gyros corrected by ``matrices`` (sensor → (3, 3) ``M``) from now on.
+        When a refinement was already accepted, fit it again on its samples turned: True
+        when that was accepted too (the new :attr:`calibration` and :attr:`report`), False
+        otherwise (the earlier one is kept)."""
+        self.gyro_matrices = {k: np.asarray(v, dtype=np.float64) for k, v in matrices.items()}
+        buf, t0, self._accepted = self._accepted, self._t0, None
+        if self._state != "refined" or buf is None or t0 is None or not self.gyro_matrices:
+            return False
+        try:
+            cal, rep = self._refine(self.swing_calibration, self._streams(buf), t0)
+        except CalibrationError:
+            return False
+        if not rep.ok:
+            return False
+        self.refined, self.report = cal, rep
+        return True
 
 
 def refined_config(

@@ -93,6 +93,10 @@ class LiveElbowRefinement(QObject):
         self._gyro: GyroSelfCalibrator | None = None
         self._accel: AccelSelfCalibrator | None = None
         self._future: Future[tuple[RefinerStatus | None, bool, bool]] | None = None
+        # An aligned refinement accepted before the gyro matrices were known, and its fit
+        # again on the corrected gyros (as a file's, ``tracking_setup.refined_again``).
+        self._aligned_done: AlignedHeadingRefiner | None = None
+        self._redo: tuple[Future[bool], AlignedHeadingRefiner] | None = None
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="elbow-refiner")
         self.status: RefinerStatus | None = None
         self.busy_s_max = 0.0  # longest batch in the executor (s), for the log / tests
@@ -157,6 +161,8 @@ class LiveElbowRefinement(QObject):
         self._accel = None
         self._pending = []
         self._future = None  # a running batch finishes on its own; its result is dropped
+        self._aligned_done = None
+        self._redo = None  # a running fit finishes on its own; its result is dropped
 
     def close(self) -> None:
         self.stop()
@@ -182,9 +188,12 @@ class LiveElbowRefinement(QObject):
                 return
             self._future = None
             self._finished(fut)
+        if self._redo is not None and self._redo[0].done():
+            self._redone(*self._redo)
         refiner, gyro, accel = self._refiner, self._gyro, self._accel
         if refiner is None and gyro is None and accel is None:
-            self.stop()
+            if self._redo is None:
+                self.stop()
             return
         if not self._pending:
             return
@@ -216,17 +225,24 @@ class LiveElbowRefinement(QObject):
             self.gave_up.emit(f"Heading not refined ({type(exc).__name__}: {exc}).")
             return
         gyro = self._gyro
+        matrices: dict[str, Any] = {}
         if gyro_done and gyro is not None:
             self._gyro = None
             log.info("gyro self-calibration: %s", gyro.report.to_json())
             if gyro.matrices:
-                self.gyro_calibrated.emit(dict(gyro.matrices), gyro.report.to_json())
+                matrices = dict(gyro.matrices)
+                self.gyro_calibrated.emit(matrices, gyro.report.to_json())
         accel = self._accel
         if accel_done and accel is not None:
             self._accel = None
             log.info("accelerometer self-calibration: %s", accel.report.to_json())
             if accel.fits:
                 self.accel_calibrated.emit(dict(accel.fits), accel.report.to_json())
+        self._refiner_status(status)
+        if matrices:
+            self._to_corrected_gyros(matrices)
+
+    def _refiner_status(self, status: RefinerStatus | None) -> None:
         refiner = self._refiner
         if refiner is None or status is None:
             return
@@ -236,6 +252,8 @@ class LiveElbowRefinement(QObject):
             cal, report = refiner.calibration, refinement_to_json(refiner.report)
             log.info("heading refined from the elbow: %s", report)
             self._refiner = None
+            if isinstance(refiner, AlignedHeadingRefiner) and not refiner.gyro_matrices:
+                self._aligned_done = refiner  # fitted again once the gyros are corrected
             self.refined.emit(cal, report)
         elif status.state == "gave_up":
             log.info("heading not refined: %s", refiner.report)
@@ -243,3 +261,29 @@ class LiveElbowRefinement(QObject):
             self.gave_up.emit(f"{status.message} The {refiner.kept} is kept.")
         elif changed:
             self.status_changed.emit(status.message)
+
+    def _to_corrected_gyros(self, matrices: dict[str, Any]) -> None:
+        """The gyro matrices are known (``gyro_matrix_*`` fields): a running aligned refiner
+        fits on the corrected gyros from its next attempt; one that already refined fits
+        again on its samples, in the worker thread. (Called from :meth:`_finished`: no
+        batch is running, so the refiner may be changed here.)"""
+        by_sensor = {k.removeprefix("gyro_matrix_"): v for k, v in matrices.items()}
+        running = self._refiner
+        if isinstance(running, AlignedHeadingRefiner):
+            running.gyro_matrices = dict(by_sensor)
+            return
+        done, self._aligned_done = self._aligned_done, None
+        if done is not None:
+            self._redo = (self._executor.submit(done.use_gyro_matrices, by_sensor), done)
+
+    def _redone(self, fut: Future[bool], refiner: AlignedHeadingRefiner) -> None:
+        self._redo = None
+        try:
+            again = fut.result()
+        except Exception:  # optional: the refinement on the raw gyros is kept
+            log.exception("the heading refinement on the corrected gyros failed")
+            return
+        if again and refiner.report is not None:
+            report = refinement_to_json(refiner.report)
+            log.info("heading refined again on the corrected gyros: %s", report)
+            self.refined.emit(refiner.calibration, report)

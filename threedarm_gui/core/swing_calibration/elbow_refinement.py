@@ -450,8 +450,12 @@ class ElbowAxisRefiner:
         """One attempt on the buffer (a subclass refines another calibration)."""
         return refine_with_elbow_axis(calibration, streams, t_from, limits=self.limits)
 
+    def _streams(self, buf: dict[str, list[ImuSample]]) -> dict[str, SensorStream]:
+        """The buffered samples as streams (a subclass may correct them)."""
+        return {s: SensorStream.from_samples(buf[s]) for s in SENSORS}
+
     def _attempt(self) -> None:
-        streams = {s: SensorStream.from_samples(self._buf[s]) for s in SENSORS}
+        streams = self._streams(self._buf)
         assert self._t0 is not None
         try:
             cal, rep = self._refine(self.swing_calibration, streams, self._t0)
@@ -461,4 +465,8 @@ class ElbowAxisRefiner:
         if rep.ok:
             self.refined = cal
             self._state = "refined"
+            self._refined_on(self._buf)
             self._buf = {s: [] for s in SENSORS}
+
+    def _refined_on(self, buf: dict[str, list[ImuSample]]) -> None:
+        """The samples of the accepted attempt (a subclass may keep them)."""
