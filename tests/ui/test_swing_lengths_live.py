@@ -1,7 +1,8 @@
-"""Live: after the wizard's swing calibration, once the gyro self-calibration corrects the
-gyros, the app finds the swing's lengths again on the corrected readings (in a worker
-thread), the running tracker takes them over, the length boxes show them, and a heading
-refinement after them keeps them; a newer calibration drops a run not yet finished."""
+"""Live: after the wizard's swing calibration, each time a self-calibration corrects the
+gyros or the accelerometers, the app finds the swing's lengths again on the wizard's
+recording corrected so far (in a worker thread), the running tracker takes them over, the
+length boxes show them, and a heading refinement after them keeps them; a newer
+calibration drops a run not yet finished."""
 
 from __future__ import annotations
 
@@ -28,18 +29,30 @@ def _state() -> tuple[FakeLive, CalibrationState]:
     return live, CalibrationState(live, lambda cal: lambda: None)  # type: ignore[arg-type,return-value]
 
 
-def test_the_swings_lengths_are_found_again_once_the_gyros_are_corrected(qtbot: Any) -> None:
+def _err_cm(cal: Any, cfg: SimConfig) -> tuple[float, float]:
+    return (100 * abs(cal.upper_length_m - cfg.upper_length_m),
+            100 * abs(cal.lower_length_m - cfg.lower_length_m))  # fmt: skip
+
+
+def test_the_swings_lengths_are_found_again_on_each_correction(qtbot: Any) -> None:
+    """The wizard's recording is raw (still pose, swing, rest: no elbow motion for the joint
+    centres), so its lever arms carry the accelerometers' bias and the gyros' scale error;
+    the live fits find both later. Each correction gives the lengths again, and with both
+    they are those of the swing on corrected readings."""
     cfg = SimConfig(
         movement=MovementSpec(kind="swing", free_after=True), duration_s=80.0, seed=312,
         realism=Realism(("imu",)),
     )  # fmt: skip
-    streams, _ = accel_corrected_streams(simulate(cfg).streams, set())
-    t0 = min(float(s.t[0]) for s in streams.values())
-    wizard = {n: s.until(t0 + WIZARD_S) for n, s in streams.items()}
+    raw = simulate(cfg).streams
+    t0 = min(float(s.t[0]) for s in raw.values())
+    wizard = {n: s.until(t0 + WIZARD_S) for n, s in raw.items()}
     out = swing_outcome(wizard, upper_length_m=None, lower_length_m=None, side=cfg.side)
     assert out.ok and out.calibration is not None and out.lengths_again is not None
     c = out.calibration
-    # The gyro matrices the session's self-calibration finds (as live, from the minute after).
+    # The corrections the session's self-calibrations find (live, from the minutes after).
+    streams, accel = accel_corrected_streams(raw, set())
+    fits = {n: f for n, f in accel.fits.items() if f.applied}
+    assert fits
     base = TrackerConfig(upper_length_m=c.upper_length_m, lower_length_m=c.lower_length_m,
                          side=cfg.side, calibration=c)  # fmt: skip
     found = tracking_setup(streams, base)
@@ -52,26 +65,25 @@ def test_the_swings_lengths_are_found_again_once_the_gyros_are_corrected(qtbot: 
     notices: list[str] = []
     state.notice.connect(notices.append)
     report = {n: {"applied": True, "max_deviation_pct": 2.0} for n in ("upper", "lower")}
-    with qtbot.waitSignal(state.lengths_changed, timeout=30000) as blocker:
+    with qtbot.waitSignal(state.lengths_changed, timeout=30000) as gyro_first:
         state._on_gyro_calibrated(matrices, report)
-    upper_m, lower_m = blocker.args
+    assert live.updates[-1].upper_length_m == gyro_first.args[0]
+    accel_report = {n: f.to_json() for n, f in fits.items()}
+    with qtbot.waitSignal(state.lengths_changed, timeout=30000) as both:
+        state._on_accel_calibrated(fits, accel_report)
     cal = live.updates[-1]
-    assert (cal.upper_length_m, cal.lower_length_m) == (upper_m, lower_m)
+    assert (cal.upper_length_m, cal.lower_length_m) == tuple(both.args)
     assert np.array_equal(cal.gyro_matrix_upper, matrices["gyro_matrix_upper"])
-    assert np.array_equal(cal.upper_sensor_to_segment, c.upper_sensor_to_segment)
-    before = abs(c.upper_length_m - cfg.upper_length_m) + abs(c.lower_length_m - cfg.lower_length_m)
-    after = abs(upper_m - cfg.upper_length_m) + abs(lower_m - cfg.lower_length_m)
-    assert after < 0.5 * before and after < 0.005, (before, after)
     assert state.quality is not None and state.quality[LENGTHS_KEY]["applied"]
-    assert notices[-1].startswith("Segment lengths found again on the corrected gyros")
+    assert notices[-1].startswith("Segment lengths found again on the corrected readings")
+    before, after = _err_cm(c, cfg), _err_cm(cal, cfg)
+    print(f"lengths off by {before} cm from the raw wizard recording, {after} cm corrected")
+    assert max(after) < 0.5 and sum(after) < 0.5 * sum(before), (before, after)
     # A heading refinement that started from the calibration before keeps the new lengths.
     refined = dataclasses.replace(c, lower_heading_offset_rad=0.1)
     state._on_heading_refined(refined, {"heading_correction_deg": 1.0})
-    assert live.updates[-1].upper_length_m == upper_m
+    assert live.updates[-1].upper_length_m == cal.upper_length_m
     assert live.updates[-1].lower_heading_offset_rad == 0.1
-    # Once per calibration: another gyro report starts no second run.
-    state._on_gyro_calibrated(matrices, report)
-    assert state._lengths_run is None
     state.close()
     state.refinement.close()
 
@@ -85,7 +97,7 @@ def test_a_newer_calibration_drops_a_run_not_yet_finished(qtbot: Any) -> None:
     release = threading.Event()
     longer = dataclasses.replace(c, upper_length_m=c.upper_length_m + 0.05)
 
-    def slow(cal: Any) -> tuple[Any, dict[str, Any]]:
+    def slow(cal: Any, fits: Any) -> tuple[Any, dict[str, Any]]:
         release.wait(10)
         return longer, {"applied": True, "upper_length_m": 0.3, "lower_length_m": 0.25}
 

@@ -6,11 +6,11 @@ the wizard's accepted one (``apply``), and the headings refined from the elbow a
 or a still-pose calibration (``LiveElbowRefinement``, started here, taken over by the
 running tracker without a restart), and the gyros' scale errors fitted from the
 magnetometer beside that refinement (taken over the same way, kept when the headings are
-refined after them; after a swing calibration, its lengths are then found again on the
-corrected gyros, in a worker thread, and taken over the same way), and the accelerometers'
-errors fitted from the arm's motion (the calibration turned to the corrected readings, which
-the tracker then corrects; kept the same way). A calibration is forgotten when new sensors
-connect.
+refined after them), and the accelerometers' errors fitted from the arm's motion (the
+calibration turned to the corrected readings, which the tracker then corrects; kept the same
+way); after a swing calibration, each of these corrections has its lengths found again on
+the swing's recording corrected so far, in a worker thread, and taken over the same way.
+A calibration is forgotten when new sensors connect.
 """
 
 from __future__ import annotations
@@ -38,8 +38,8 @@ from threedarm_gui.ui.live_session import LiveSession
 GYRO_KEY = "gyro_self_calibration"
 #: ... and the accelerometer self-calibration's.
 ACCEL_KEY = "accel_self_calibration"
-#: ... and that of a swing's lengths found again on the corrected gyros.
-LENGTHS_KEY = "swing_lengths_corrected_gyros"
+#: ... and that of a swing's lengths found again on the corrected readings.
+LENGTHS_KEY = "swing_lengths_corrected"
 
 log = logging.getLogger(__name__)
 
@@ -65,9 +65,10 @@ class CalibrationState(QObject):
         self.store: CalibrationStore | None = None  # the wizard's saved calibrations
         self._own_still_pose = False  # the calibration is the tracker's own still pose
         self._accel_fits: dict[str, AccelFit] = {}  # applied to the current calibration
-        # A swing's lengths again once the gyros are corrected: what finds them, the run
-        # (with the epoch it was started in: a newer calibration drops its result), and the
-        # lengths found (kept when the headings are refined after them).
+        # A swing's lengths again on the corrected readings (after each sensor correction
+        # found live): what finds them, the last run (with the epoch it was started in: a
+        # newer calibration drops its result; a newer run replaces it), and the lengths
+        # found (kept when the headings are refined after them).
         self._lengths_again: LengthsAgain | None = None
         self._lengths_run: tuple[Future[Any], int] | None = None
         self._lever: dict[str, Any] = {}
@@ -226,13 +227,15 @@ class CalibrationState(QObject):
             self._poll.stop()
 
     def _start_lengths(self) -> None:
+        """After a sensor correction: the swing's lengths on the readings corrected so far
+        (the lever arms need both the gyros' scale and the accelerometers' bias)."""
         find, cal = self._lengths_again, self.calibration
         if find is None or cal is None:
             return
-        self._lengths_again = None  # once per calibration
         if self._executor is None:
             self._executor = ThreadPoolExecutor(1, thread_name_prefix="swing-lengths")
-        self._lengths_run = (self._executor.submit(find, cal), self._epoch)
+        fits = {n: f for n, f in self._accel_fits.items() if f.applied}
+        self._lengths_run = (self._executor.submit(find, cal, fits), self._epoch)
         self._poll.start()
 
     def _check_lengths(self) -> None:
@@ -258,7 +261,7 @@ class CalibrationState(QObject):
         self._take_over(dataclasses.replace(cal, **self._lever), LENGTHS_KEY, report)
         self.lengths_changed.emit(float(found.upper_length_m), float(found.lower_length_m))
         self.notice.emit(
-            "Segment lengths found again on the corrected gyros: upper arm "
+            "Segment lengths found again on the corrected readings: upper arm "
             f"{100 * found.upper_length_m:.1f} cm (was {100 * report['upper_length_m']:.1f}), "
             f"forearm {100 * found.lower_length_m:.1f} cm "
             f"(was {100 * report['lower_length_m']:.1f})."
@@ -270,6 +273,7 @@ class CalibrationState(QObject):
             return
         self._accel_fits = dict(fits)
         self._take_over(accel_corrected_calibration(cal, fits), ACCEL_KEY, report)
+        self._start_lengths()
         sizes = ", ".join(
             f"{'upper arm' if name == 'upper' else 'forearm'} "
             f"{float(max(abs(fit.bias_m_s2))):.2f} m/s²"

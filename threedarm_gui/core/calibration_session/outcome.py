@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from threedarm_gui.core import quaternion as qt
+from threedarm_gui.core.accel_self_calibration import AccelFit
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.calibration_session.report_json import checks_to_json, finite_or_none
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
@@ -66,9 +67,12 @@ CHECK_TITLES: dict[str, str] = {
 }
 
 
-#: A swing's lengths found again: the calibration (with gyro matrices) in, the calibration
-#: with the new lengths and a JSON report out.
-LengthsAgain = Callable[[BodyCalibration], tuple[BodyCalibration, dict[str, Any]]]
+#: A swing's lengths found again: the calibration (with the gyro matrices found so far)
+#: and the accelerometer corrections found so far in, the calibration with the new lengths
+#: and a JSON report out.
+LengthsAgain = Callable[
+    [BodyCalibration, dict[str, AccelFit]], tuple[BodyCalibration, dict[str, Any]]
+]
 
 
 @dataclass
@@ -77,10 +81,11 @@ class Outcome:
 
     ``method``: ``aligned`` | ``swing`` | ``previous``; ``mounting``: ``aligned`` | ``any``;
     ``estimated_*_length_m``: the swing's estimates (NaN when not estimated).
-    ``lengths_again``: for a swing, its lengths found again on corrected gyros: called with
-    the calibration once it has gyro matrices, it returns the calibration with the new
-    lengths and a report (:func:`~threedarm_gui.core.tracking_setup.lever_arms_again` on
-    the swing's recording).
+    ``lengths_again``: for a swing, its lengths found again on corrected readings: called
+    with the calibration (its gyro matrices) and the accelerometer corrections found since,
+    it returns the calibration with the new lengths and a report
+    (:func:`~threedarm_gui.core.tracking_setup.lever_arms_again` on the swing's recording
+    with the accelerometers corrected; in a file the swing already sees them corrected).
     """
 
     method: str
@@ -306,8 +311,15 @@ def swing_outcome(
         res.calibration if res.ok else None,
         res.estimated_upper_length_m,
         res.estimated_lower_length_m,
-        lengths_again=lambda cal: lever_arms_again(streams, cal, swing),
+        lengths_again=lambda cal, fits: lever_arms_again(_corrected(streams, fits), cal, swing),
     )
+
+
+def _corrected(
+    streams: dict[str, SensorStream], fits: dict[str, AccelFit]
+) -> dict[str, SensorStream]:
+    """``streams`` with each applied accelerometer correction of ``fits``."""
+    return {n: fits[n].apply(s) if n in fits and fits[n].applied else s for n, s in streams.items()}
 
 
 def refreshed_calibration(
