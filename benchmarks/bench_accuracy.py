@@ -50,11 +50,10 @@ from reference_pipeline import reference_track
 
 from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
 from threedarm_gui.core.arm_ekf import ArmEkfParams
-from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.imu_calibration import ImuCalibration, calibrate_imu
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
 from threedarm_gui.core.swing_calibration import SENSOR_TO_JOINT_M, calibrate_swing
-from threedarm_gui.core.tracking_setup import tracking_setup
+from threedarm_gui.core.tracking_setup import swing_rerun, tracking_setup
 from threedarm_gui.sim import (
     EFFECTS,
     ArmSimulator,
@@ -251,12 +250,9 @@ def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False)
         tc = TrackerConfig(upper_length_m=c.upper_length_m, lower_length_m=c.lower_length_m,
                            side=cfg.side, calibration=c)  # fmt: skip
 
-        def swing_again(turned: dict) -> BodyCalibration | str:
-            r = calibrate_swing(turned, side=cfg.side, sensor_to_joint_m=place)
-            return r.calibration or r.reason or "refused"
-
         # As `process --calibration swing`: the lengths again on the self-calibrated gyros.
-        tc = tracking_setup(own, tc, set(cals), swing_again=swing_again).config
+        again = swing_rerun(side=cfg.side, sensor_to_joint_m=place)
+        tc = tracking_setup(own, tc, set(cals), swing_again=again).config
         c = tc.calibration
         assert c is not None
         o = process_session(own, tc)

@@ -23,11 +23,9 @@ from threedarm_gui.core.session_config import (
     tracker_config_from_session,
 )
 from threedarm_gui.core.still_pose import StillPoseError
-from threedarm_gui.core.tracking_setup import tracking_setup
+from threedarm_gui.core.tracking_setup import swing_rerun, tracking_setup
 
 if TYPE_CHECKING:
-    from threedarm_gui.core.body_calibration import BodyCalibration
-    from threedarm_gui.core.samples import SensorStream
     from threedarm_gui.storage import Session
 
 #: The pose columns, then the validity code of each sample (``core.validity.Validity``).
@@ -169,11 +167,7 @@ def track_with_doubt(
                 f"{args.session}: {res.reason or 'the swing calibration failed; record it again'}"
             )
         calib = res.calibration
-
-        def swing_again(turned: dict[str, SensorStream]) -> BodyCalibration | str:
-            again = calibrate_swing(turned, upper_length_m=lu, lower_length_m=ll, side=side)
-            return again.calibration or again.reason or "the swing calibration failed"
-
+        swing_again = swing_rerun(upper_length_m=lu, lower_length_m=ll, side=side)
         if res.elbow_axis is not None and not res.elbow_axis.ok:
             doubtful = True
             _warn(f"{prog}: warning: heading not refined: {res.elbow_axis.reason}")

@@ -767,7 +767,7 @@ class AlignedHeadingRefiner(ElbowAxisRefiner):
         out = super()._streams(buf)
         for name, m in self.gyro_matrices.items():
             if name in out:
-                out[name] = dataclasses.replace(out[name], gyr=np.asarray(out[name].gyr) @ m.T)
+                out[name] = out[name].gyro_turned(m)
         return out
 
     def _refined_on(self, buf: dict[str, list[ImuSample]]) -> None:

@@ -61,6 +61,12 @@ class SensorStream:
             {k: v[:n] for k, v in self.extra.items()},
         )  # fmt: skip
 
+    def gyro_turned(self, matrix: Array) -> SensorStream:
+        """The stream with each gyro reading ``g`` replaced by ``M g`` (``matrix`` (3, 3):
+        a gyro correction, e.g. a self-calibration's scale and cross-axis matrix)."""
+        gyr = np.asarray(self.gyr, dtype=np.float64) @ np.asarray(matrix, dtype=np.float64).T
+        return SensorStream(self.t, self.acc, gyr, self.mag, self.extra)
+
     @staticmethod
     def from_samples(samples: list[ImuSample]) -> SensorStream:
         """Stack samples (of one sensor, in time order) into arrays."""

@@ -11,8 +11,6 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from threedarm_gui.core.aligned_refinement import AlignedHeadingReport, refined_config
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.gyro_self_calibration import (
@@ -73,10 +71,7 @@ def tracking_setup(
 
 def _turned(streams: dict[str, SensorStream], cal: BodyCalibration) -> dict[str, SensorStream]:
     """The readings with each gyro turned and scaled by its matrix (``M g``)."""
-    return {
-        n: SensorStream(s.t, s.acc, np.asarray(s.gyr) @ cal.gyro_matrix(n).T, s.mag, s.extra)
-        for n, s in streams.items()
-    }
+    return {n: s.gyro_turned(cal.gyro_matrix(n)) for n, s in streams.items()}
 
 
 #: What a swing calibration on the corrected gyros replaces: the lever arms and lengths.
@@ -86,6 +81,20 @@ LEVER_FIELDS = (
     "upper_sensor_offset_m",
     "lower_sensor_offset_m",
 )
+
+
+def swing_rerun(**options: Any) -> SwingRerun:
+    """:func:`~threedarm_gui.core.swing_calibration.calibrate_swing` with ``options`` (the
+    first run's), as a :data:`SwingRerun`: its calibration, or why it was refused."""
+    from threedarm_gui.core.swing_calibration import calibrate_swing
+
+    def run(streams: dict[str, SensorStream]) -> BodyCalibration | str:
+        again = calibrate_swing(streams, **options)
+        if again.ok and again.calibration is not None:
+            return again.calibration
+        return again.reason or "the swing calibration was refused"
+
+    return run
 
 
 def swing_lengths_again(

@@ -293,14 +293,9 @@ def swing_outcome(
     side: str,
 ) -> Outcome:
     """Any orientation: still pose, swing and rest in ``streams``."""
-    from threedarm_gui.core.tracking_setup import lever_arms_again
+    from threedarm_gui.core.tracking_setup import lever_arms_again, swing_rerun
 
-    def swing(turned: dict[str, SensorStream]) -> BodyCalibration | str:
-        again = calibrate_swing(
-            turned, upper_length_m=upper_length_m, lower_length_m=lower_length_m, side=side
-        )
-        return again.calibration if again.ok and again.calibration else again.reason or "refused"
-
+    swing = swing_rerun(upper_length_m=upper_length_m, lower_length_m=lower_length_m, side=side)
     res = calibrate_swing(
         streams, upper_length_m=upper_length_m, lower_length_m=lower_length_m, side=side
     )
