@@ -85,9 +85,12 @@ def test_held_poses_are_sent_but_not_timed_and_each_pose_goes_once(
     assert feed.push_rows(rows[70:], held[70:]) == len(rows) - 70
     assert feed.pushed == len(rows) - 1
     assert feed.held == int(held.sum()) - 1
+    assert len(feed.held_stamps) == feed.held
     assert len(feed.latencies_s) == int((~held).sum())
     stamps = fake_outlet.instances[0].stamps
     assert len(stamps) == len(rows) - 1 and np.all(np.diff(stamps) > 0)
+    # every stamp sent is either a held pose's or a live pose's record, once
+    assert list(feed.held_stamps) + [r[1] for r in feed.records] == list(stamps)
 
 
 def test_a_new_connection_restarts_the_clock_and_a_new_side_the_outlet(

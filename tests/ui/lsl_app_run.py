@@ -45,7 +45,7 @@ class LslRun:
     received: int
     expected: int
     in_order: float  # fraction of consecutive received timestamps that increase
-    lost_matches: int  # received samples whose timestamp matched no push record
+    lost_matches: int  # received samples whose timestamp matched no pose pushed (held or live)
     meta_xml: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -137,11 +137,17 @@ async def run_app_stream(window: Any, seconds: float, *, settle_s: float = 1.0) 
     window.lsl.action.setChecked(False)
 
     by_stamp = {round(r[1], 7): r for r in feed.records}
+    held_stamps = {round(s, 7) for s in feed.held_stamps}
     records = [r for r in feed.records if r[2] >= t_open]  # arrived once the inlet was open
     stamps = np.asarray(puller.stamps)
     got_at = np.asarray(puller.got_at)
     matched = [by_stamp.get(round(s, 7)) for s in stamps]
-    ok = np.array([m is not None for m in matched], dtype=bool)
+    # A held pose (the still pose's, released at once) can still be in flight when the
+    # inlet is flushed: received, pushed, not a live pose.
+    ok = np.array(
+        [m is not None or round(s, 7) in held_stamps for m, s in zip(matched, stamps, strict=True)],
+        dtype=bool,
+    )
     live = np.array([m is not None and m[2] >= t_open for m in matched], dtype=bool)
     rec = np.array([m for m, keep in zip(matched, live, strict=True) if keep]).reshape(-1, 4)
     expected = len(records)
@@ -162,5 +168,20 @@ async def run_app_stream(window: Any, seconds: float, *, settle_s: float = 1.0) 
             "true_offset_spread_s": float(np.ptp(offsets)),
             "dropped_by_display_queue": window.live.queue.dropped,
             "held": feed.held,
+            "held_received": int(sum(round(s, 7) in held_stamps for s in stamps)),
+            "unmatched": _unmatched(stamps[~ok], feed, t_open),
         },
     )
+
+
+def _unmatched(stamps: np.ndarray, feed: Any, t_open: float) -> list[str]:
+    """Each received timestamp no pose pushed had, against the nearest one pushed (why a
+    run failed)."""
+    pushed = np.sort(np.r_[[r[1] for r in feed.records], list(feed.held_stamps)])
+    out = []
+    for s in stamps[:10].tolist():
+        near = pushed[np.argmin(np.abs(pushed - s))] if len(pushed) else np.nan
+        out.append(
+            f"{s - t_open:+.4f} s after the flush, nearest pushed {(s - near) * 1e3:+.4f} ms away"
+        )
+    return out

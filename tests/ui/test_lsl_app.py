@@ -35,7 +35,10 @@ def test_the_app_streams_every_pose_on_the_sample_clock(realtime_window: Any, lo
     assert float(root.findtext("desc/acquisition/compensated_lag")) > 0
     assert root.findtext("desc/channels/channel/type") == "PositionX"
     assert run.expected >= 500, run.expected  # about 6 s at 100 Hz
-    assert run.lost_matches == 0, "every received sample is one the app pushed"
+    assert run.lost_matches == 0, (
+        "every received sample is one the app pushed",
+        run.extra["unmatched"],
+    )
     assert run.received >= 0.999 * run.expected, (run.received, run.expected)
     assert run.in_order >= 0.999
     err_ms = np.abs(run.stamp_error_s) * 1000.0

@@ -105,6 +105,8 @@ class LslFeed:
         #: time and then LSL-clock times (s).
         self.records: deque[tuple[float, float, float, float]] = deque(maxlen=RECORDS_KEPT)
         self.held = 0
+        #: LSL timestamps (s) of the held poses pushed (not in ``records``), newest last.
+        self.held_stamps: deque[float] = deque(maxlen=RECORDS_KEPT)
         self.pushed = 0
 
     @property
@@ -187,6 +189,7 @@ class LslFeed:
                 n += 1
                 if h:
                     self.held += 1
+                    self.held_stamps.append(ts)
                 else:
                     self.latencies_s.append(pushed_lsl - arr)
                     self.records.append((t_s, ts, arr, pushed_lsl))
