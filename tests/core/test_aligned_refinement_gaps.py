@@ -120,3 +120,18 @@ def test_both_sensors_gone_in_the_swing_still_give_the_clock_and_say_why_not_the
     d = refinement_to_json(report)
     assert d["stretches"] == report.hinge_fit.stretches and d["relative_std_deg"] is None
     assert d["applied"]["clock_offset"] is True and d["applied"]["relative_heading"] is False
+
+
+def test_a_gap_in_the_still_pose_leaves_the_gyro_bias_to_the_whole_rest(session) -> None:
+    """A gap 7 s into the 10 s pose moves the integration's start past it; the gyro bias
+    still comes from the whole rest. From the 3 s after the gap alone it would carry the
+    sway's net turn over them, and the relative orientation would drift by degrees in a
+    minute (a forearm turn found where there is none)."""
+    cfg, streams = session
+    _, clean = aligned_calibration(streams, **_lengths(cfg))
+    cut = _cut(streams, upper=[(7.1, 7.4)])
+    _, report = aligned_calibration(cut, **_lengths(cfg))
+    assert report.ok, report.reason
+    assert report.relative_heading_deg == pytest.approx(clean.relative_heading_deg, abs=0.3)
+    assert report.relative_std_deg < 2.0 * clean.relative_std_deg
+    assert report.applied == clean.applied

@@ -106,7 +106,11 @@ from threedarm_gui.core.swing_calibration.elbow_refinement import (
     nearest_pose_rest,
     turn_heading,
 )
-from threedarm_gui.core.swing_calibration.gap_bridge import bad_rows, bridge_still_elbow_gaps
+from threedarm_gui.core.swing_calibration.gap_bridge import (
+    bad_rows,
+    bridge_still_elbow_gaps,
+    sensor_bad_rows,
+)
 from threedarm_gui.core.swing_calibration.joint_axis import (
     J2_PRIOR_RAD,
     MIN_RELATIVE_RATE_RAD_S,
@@ -532,6 +536,21 @@ def _anchor(
     return x, up
 
 
+def _rest_bias(grid: CommonGrid, a: int, b: int) -> dict[str, Array]:
+    """Each sensor's gyro bias (3,) rad/s: its mean rate over the rest ``a:b``, leaving out
+    its own gap rows (interpolated) and bad readings. The whole rest, even when a gap in it
+    moves the integration's start past the gap: the arm sways in a still pose, and over a
+    shorter part the sway's net turn enters the mean (a 0.3 s gap 7 s into a 10 s pose:
+    the relative orientation drifted by degrees a minute later, and a forearm turn was
+    found where there was none)."""
+    out = {}
+    for s in SENSORS:
+        good = ~sensor_bad_rows(grid, s, a)[: b - a]
+        rows = grid.gyr[s][a:b][good] if good.any() else grid.gyr[s][a:b]
+        out[s] = rows.mean(axis=0)
+    return out
+
+
 def _last_bad_before(grid: CommonGrid, b: int) -> int:
     """One past the last bad row (gap or non-finite) before ``b`` (0 when none)."""
     hits = np.flatnonzero(bad_rows(grid)[:b])
@@ -562,6 +581,7 @@ def refine_aligned_on_grid(
     if anchor is None:
         return calibration, report
     a, b = anchor
+    bias = _rest_bias(grid, a, b)
     k_stop = min(len(grid.t), b + round(max_fit_s / grid.dt))
     k_end = min(_first_gap_after(grid, a), k_stop)
     if k_end <= b:  # a gap or a bad sample within the rest itself: start from a later one
@@ -571,7 +591,6 @@ def refine_aligned_on_grid(
             msg = "The rest in the still pose has a radio gap or bad samples."
             add(QualityCheck("elbow_anchor", False, 0.0, lim.min_anchor_s, "s", msg))
             return calibration, report
-    bias = {s: grid.gyr[s][a:b].mean(axis=0) for s in SENSORS}
     w_u = grid.gyr[UPPER][a:k_stop] - bias[UPPER]
     w_l = grid.gyr[LOWER][a:k_stop] - bias[LOWER]
     s2s_u, s2s_l = calibration.upper_sensor_to_segment, calibration.lower_sensor_to_segment
