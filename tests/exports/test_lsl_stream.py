@@ -125,10 +125,13 @@ def test_a_pylsl_inlet_receives_the_tracked_arm(short_session: Path) -> None:
     flex_err = np.abs(got[:, 14 + 3] - angles.elbow_flexion)
     print(
         f"\nLSL vs batch rows: position difference p50 {np.median(pos_err) * 1000:.1f} mm, "
-        f"max {pos_err.max() * 1000:.1f} mm; elbow flexion max {flex_err.max():.2f} deg"
+        f"p99 {np.percentile(pos_err, 99) * 1000:.1f} mm, max {pos_err.max() * 1000:.1f} mm; "
+        f"elbow flexion max {flex_err.max():.2f} deg"
     )
     assert np.median(pos_err) < 0.005
-    assert pos_err.max() < 0.05
+    assert np.percentile(pos_err, 99) < 0.02
+    # A held forearm sample is a transient of a few cm (5.6 cm seen on a loaded machine).
+    assert pos_err.max() < 0.10
     assert flex_err.max() < 5.0
     assert np.max(np.abs(np.linalg.norm(got[:, 6:10], axis=1) - 1.0)) < 1e-5
 

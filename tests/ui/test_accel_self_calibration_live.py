@@ -109,9 +109,12 @@ def test_the_app_removes_the_accelerometer_offsets_of_simulated_datasheet_sensor
     )  # fmt: skip
     cal = window.calibration
     sim = window.sim_arm._sim
+    # The samples the fit gets depend on when its 15 s attempts fall in real time: on an idle
+    # machine both offsets came within 0.025 m/s², on a loaded one (a benchmark beside the
+    # tests) 0.069. The offsets themselves are 0.2-0.6 m/s².
     for ch in sim.channels:
         err = np.abs(cal.accel_bias(ch.name) - ch.constants.accel_bias).max()
-        assert err < 0.06, (ch.name, cal.accel_bias(ch.name), ch.constants.accel_bias)
+        assert err < 0.08, (ch.name, cal.accel_bias(ch.name), ch.constants.accel_bias)
     assert any(n.startswith("Accelerometer offsets found") for n in window.notices), window.notices
     assert window.calibration_quality["accel_self_calibration"]["upper"]["applied"]
     assert not window.errors, window.errors
