@@ -45,7 +45,8 @@ def test_the_app_streams_every_pose_on_the_sample_clock(realtime_window: Any, lo
     print(
         f"\napp → inlet: {run.received}/{run.expected} poses, |timestamp − sample time| "
         f"max {err_ms.max():.2f} ms; sample-to-outlet p50 "
-        f"{np.median(run.to_outlet_s) * 1000:.1f} ms"
+        f"{np.median(run.to_outlet_s) * 1000:.1f} ms; held poses received after the flush: "
+        f"{run.extra['held_received']}"
     )
     assert err_ms.max() < 10.0
     assert np.all(run.to_outlet_s >= 0)  # pushed after the samples arrived: measured right
