@@ -52,7 +52,12 @@ from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
 from threedarm_gui.core.arm_ekf import ArmEkfParams
 from threedarm_gui.core.imu_calibration import ImuCalibration, calibrate_imu
 from threedarm_gui.core.pipeline import TrackerConfig, process_session
-from threedarm_gui.core.swing_calibration import SENSOR_TO_JOINT_M, calibrate_swing
+from threedarm_gui.core.samples import SensorStream
+from threedarm_gui.core.swing_calibration import (
+    SENSOR_TO_JOINT_M,
+    SwingCalibrationResult,
+    calibrate_swing,
+)
 from threedarm_gui.core.tracking_setup import swing_rerun, tracking_setup
 from threedarm_gui.sim import (
     EFFECTS,
@@ -215,6 +220,24 @@ def imu_calibration_of(effects: tuple[str, ...], seed: int) -> dict[str, ImuCali
     return {name: calibrate_imu(s) for name, s in streams.items()}
 
 
+def swing_tracking(
+    own: dict[str, SensorStream], cfg: SimConfig, effects: tuple[str, ...], imu_calibrated: set[str]
+) -> tuple[SwingCalibrationResult, TrackerConfig | None]:
+    """The swing calibration of ``own`` (accelerometers self-calibrated) and, when it is
+    accepted, the tracker's setup as ``threedarm process --calibration swing`` makes it (the
+    lengths found again on the self-calibrated gyros); None when refused."""
+    # Sensors strapped as instructed in the realistic mode (a few cm from the joints).
+    place = SENSOR_TO_JOINT_M if effects and "skin" in effects else 0.0
+    cal = calibrate_swing(own, side=cfg.side, sensor_to_joint_m=place)
+    if not cal.ok or cal.calibration is None:
+        return cal, None
+    c = cal.calibration
+    tc = TrackerConfig(upper_length_m=c.upper_length_m, lower_length_m=c.lower_length_m,
+                       side=cfg.side, calibration=c)  # fmt: skip
+    again = swing_rerun(side=cfg.side, sensor_to_joint_m=place)
+    return cal, tracking_setup(own, tc, imu_calibrated, swing_again=again).config
+
+
 def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False) -> RealisticRun:
     cfg = realistic_config(effects, seed)
     sim = ArmSimulator(cfg)
@@ -240,22 +263,13 @@ def realistic_run(effects: tuple[str, ...], seed: int, calibrated: bool = False)
         gaps = gap_stats(sim, res, out.t, out.wrist, no_gap.t, no_gap.wrist)
     ref = reference_track(res.streams, cfg.upper_length_m, cfg.lower_length_m)
     reference = _errors(sim, res, ref.t, ref.elbow, ref.wrist)
-    # Sensors strapped as instructed in the realistic mode (a few cm from the joints).
-    place = SENSOR_TO_JOINT_M if effects and "skin" in effects else 0.0
-    cal = calibrate_swing(own, side=cfg.side, sensor_to_joint_m=place)
+    cal, swing_tc = swing_tracking(own, cfg, effects, set(cals))
     swing: Errors | None = None
     length_err = (float("nan"), float("nan"))
-    if cal.ok and cal.calibration is not None:
-        c = cal.calibration
-        tc = TrackerConfig(upper_length_m=c.upper_length_m, lower_length_m=c.lower_length_m,
-                           side=cfg.side, calibration=c)  # fmt: skip
-
-        # As `process --calibration swing`: the lengths again on the self-calibrated gyros.
-        again = swing_rerun(side=cfg.side, sensor_to_joint_m=place)
-        tc = tracking_setup(own, tc, set(cals), swing_again=again).config
-        c = tc.calibration
+    if swing_tc is not None:
+        c = swing_tc.calibration
         assert c is not None
-        o = process_session(own, tc)
+        o = process_session(own, swing_tc)
         swing = _errors(sim, res, o.t, o.elbow, o.wrist)
         length_err = (
             100 * abs(c.upper_length_m - cfg.upper_length_m),

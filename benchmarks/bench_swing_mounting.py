@@ -34,13 +34,10 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_accuracy import realistic_config
+from bench_accuracy import realistic_config, swing_tracking
 
 from threedarm_gui.core.accel_self_calibration import accel_corrected_streams
 from threedarm_gui.core.body_calibration import BodyCalibration
-from threedarm_gui.core.pipeline import TrackerConfig
-from threedarm_gui.core.swing_calibration import SENSOR_TO_JOINT_M, calibrate_swing
-from threedarm_gui.core.tracking_setup import swing_rerun, tracking_setup
 from threedarm_gui.sim import EFFECTS, simulate
 
 #: Each realistic effect alone, then all together (seeds 1..N, as ``bench_accuracy.py``).
@@ -69,15 +66,10 @@ def run(effects: tuple[str, ...], seed: int) -> dict[str, float] | None:
     tr = res.truth
     assert tr is not None
     own, _ = accel_corrected_streams(res.streams, set())
-    place = SENSOR_TO_JOINT_M if "skin" in effects else 0.0
-    cal = calibrate_swing(own, side=cfg.side, sensor_to_joint_m=place)
-    if not cal.ok or cal.calibration is None:
+    cal, tc = swing_tracking(own, cfg, effects, set())
+    if tc is None or cal.calibration is None:
         return None
-    first = cal.calibration
-    tc = TrackerConfig(upper_length_m=first.upper_length_m, lower_length_m=first.lower_length_m,
-                       side=cfg.side, calibration=first)  # fmt: skip
-    again = swing_rerun(side=cfg.side, sensor_to_joint_m=place)
-    used = tracking_setup(own, tc, set(), swing_again=again).config.calibration
+    first, used = cal.calibration, tc.calibration
     assert used is not None
     moving, swing = tr.phase == "moving", tr.phase == "swing"
     refined = cal.elbow_axis is not None and cal.elbow_axis.ok

@@ -544,11 +544,15 @@ def accel_corrected_streams(
     """``streams`` with each applied accelerometer correction (others unchanged) and the
     report. Runs before anything else reads the accelerometers (still pose, swing)."""
     report = fit_accelerometers(streams, imu_calibrated)
-    out = dict(streams)
-    for name, fit in report.fits.items():
-        if fit.applied:
-            out[name] = fit.apply(streams[name])
-    return out, report
+    return with_accel_fits(streams, report.fits), report
+
+
+def with_accel_fits(
+    streams: dict[str, SensorStream], fits: dict[str, AccelFit]
+) -> dict[str, SensorStream]:
+    """``streams`` with each applied correction of ``fits`` (sensor → fit) applied; the
+    others unchanged."""
+    return {n: fits[n].apply(s) if n in fits and fits[n].applied else s for n, s in streams.items()}
 
 
 def _triad(f: Array, m: Array) -> Array:

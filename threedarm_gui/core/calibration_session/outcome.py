@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from threedarm_gui.core import quaternion as qt
-from threedarm_gui.core.accel_self_calibration import AccelFit
+from threedarm_gui.core.accel_self_calibration import AccelFit, with_accel_fits
 from threedarm_gui.core.body_calibration import BodyCalibration
 from threedarm_gui.core.calibration_session.report_json import checks_to_json, finite_or_none
 from threedarm_gui.core.samples import LOWER, UPPER, SensorStream
@@ -306,15 +306,10 @@ def swing_outcome(
         res.calibration if res.ok else None,
         res.estimated_upper_length_m,
         res.estimated_lower_length_m,
-        lengths_again=lambda cal, fits: lever_arms_again(_corrected(streams, fits), cal, swing),
+        lengths_again=lambda cal, fits: lever_arms_again(
+            with_accel_fits(streams, fits), cal, swing
+        ),
     )
-
-
-def _corrected(
-    streams: dict[str, SensorStream], fits: dict[str, AccelFit]
-) -> dict[str, SensorStream]:
-    """``streams`` with each applied accelerometer correction of ``fits``."""
-    return {n: fits[n].apply(s) if n in fits and fits[n].applied else s for n, s in streams.items()}
 
 
 def refreshed_calibration(
