@@ -1,6 +1,9 @@
 """Accuracy on simulated sessions: the realistic mode first, then the ideal one.
 
-    python benchmarks/bench_accuracy.py [--seeds 10] [--ideal-seeds 3] [--quick]
+    python benchmarks/bench_accuracy.py [--seeds 10] [--first-seed 1] [--ideal-seeds 3] [--quick]
+
+``--first-seed 101 --seeds 12`` runs the held-out sessions (seeds 101–112), on which no
+choice was made and nothing was tuned; the README's tables are seeds 1–10.
 
 **Realistic table** (``sim.realistic``): one session per condition and seed (each realistic
 effect on its own, then all together; sensors aligned up to the strap errors): 10 s still
@@ -285,17 +288,17 @@ def _fmt(vals: list[float]) -> str:
     return f"{np.mean(vals):.2f} ({np.max(vals):.2f})"
 
 
-def realistic_table(seeds: int) -> None:
-    print(f"## Realistic mode: {seeds} seeds; elbow / wrist error, cm, over the free movement: "
-          "mean over seeds (worst seed's mean); wrist max = largest error of any seed\n"
-          )  # fmt: skip
+def realistic_table(seeds: int, first: int = 1) -> None:
+    print(f"## Realistic mode: {seeds} seeds from {first}; elbow / wrist error, cm, over the "
+          "free movement: mean over seeds (worst seed's mean); wrist max = largest error of any "
+          "seed\n")  # fmt: skip
     print("| condition | 3DArm aligned elbow | wrist | wrist max | reference elbow | wrist "
           "| wrist max | 3DArm swing accepted | length err upper / lower | swing elbow | wrist "
           "| soft-tissue floor elbow / wrist |")  # fmt: skip
     print("|---" * 13 + "|")
     outage_rows = []
     for name, effects, calibrated in CONDITIONS:
-        runs = [realistic_run(effects, seed, calibrated) for seed in range(1, seeds + 1)]
+        runs = [realistic_run(effects, seed, calibrated) for seed in range(first, first + seeds)]
         if all(r.gaps is not None for r in runs):
             outage_rows.append((name, [r.gaps for r in runs if r.gaps is not None]))
         ok = [r for r in runs if r.swing is not None]
@@ -410,6 +413,7 @@ def ideal_table(seeds: int, quick: bool, filters: list[str], wanted: list[str]) 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=10, help="realistic seeds (default 10)")
+    ap.add_argument("--first-seed", type=int, default=1, help="first realistic seed")
     ap.add_argument("--ideal-seeds", type=int, default=3, help="ideal seeds (default 3)")
     ap.add_argument("--quick", action="store_true", help="shorter long-session case")
     ap.add_argument("--filters", default=",".join(FILTERS), help="ideal table filters")
@@ -424,7 +428,7 @@ def main() -> None:
         if args.conditions:
             keep = args.conditions.split(",")
             CONDITIONS = tuple(c for c in CONDITIONS if c[0] in keep)
-        realistic_table(args.seeds)
+        realistic_table(args.seeds, args.first_seed)
     if not args.skip_ideal:
         wanted = [c for c in args.cases.split(",") if c]
         ideal_table(args.ideal_seeds, args.quick, args.filters.split(","), wanted)

@@ -21,7 +21,10 @@ from threedarm_gui.core.swing_calibration import (
     refine_with_elbow_axis,
     turn_heading,
 )
-from threedarm_gui.core.swing_calibration.joint_axis import relative_orientation
+from threedarm_gui.core.swing_calibration.joint_axis import (
+    fit_elbow_axes_and_biases,
+    relative_orientation,
+)
 from threedarm_gui.sim import (
     Mounting,
     MovementSpec,
@@ -89,6 +92,40 @@ def test_joint_axis_fit_recovers_the_flexion_axis(pronation: bool) -> None:
     if pronation:
         assert fit.pronation_range_deg > 90.0
         assert np.degrees(np.arccos(min(1.0, float(fit.j2_lower @ j2_true)))) < 2.0
+
+
+@pytest.mark.parametrize("pronation", [False, True])
+def test_joint_axis_fit_finds_the_gyro_biases_the_rest_left(pronation: bool) -> None:
+    """Rates still biased by 0.2-0.3 deg/s (what a rest that is not quite still leaves):
+    integrated, the relative orientation drifts by several degrees over 20 s and the
+    plain fit's flexion axis with it; the joint fit finds the biases and the axis."""
+    w_u, w_l, m_u, m_l, dt = _arm(pronation, seed=5)
+    b_u, b_l = np.radians([0.2, -0.1, 0.15]), np.radians([-0.1, 0.25, 0.1])
+    w_u, w_l = w_u + b_u, w_l + b_l
+    q_ul0 = (m_u.inv() * m_l).as_quat(scalar_first=True)
+    j1_true = m_u.inv().apply([0.0, 1.0, 0.0])
+    j2_true = m_l.inv().apply([0.0, 0.0, 1.0])
+    turn = Rotation.from_rotvec(np.radians(8.0) * m_u.inv().apply([0.0, 0.0, 1.0]))
+
+    def err(j1: np.ndarray) -> float:
+        return float(np.degrees(np.arccos(min(1.0, abs(float(j1 @ j1_true))))))
+
+    plain = fit_elbow_axes(
+        w_u, w_l, relative_orientation(w_u, w_l, dt, q_ul0), dt, turn.apply(j1_true), j2_true
+    )
+    joint = fit_elbow_axes_and_biases(w_u, w_l, dt, q_ul0, 0, turn.apply(j1_true), j2_true)
+    assert err(plain.j1_upper) > 1.0  # the drift the joint fit is for
+    assert err(joint.fit.j1_upper) < 0.15, err(joint.fit.j1_upper)
+    # The relative orientation, which is what the biases are for, is found again (the
+    # biases themselves only so far as they change it: a part both sensors share is not).
+    q_true = relative_orientation(w_u - b_u, w_l - b_l, dt, q_ul0)
+    drift = np.degrees(qt.angle_between(joint.q_ul, q_true))
+    assert drift.max() < 0.6, drift.max()  # about the flexion axis it is not seen
+    plain_drift = np.degrees(qt.angle_between(relative_orientation(w_u, w_l, dt, q_ul0), q_true))
+    assert plain_drift.max() > 3.0, plain_drift.max()
+    # Its standard error covers the error left.
+    assert err(joint.fit.j1_upper) < 3 * np.degrees(np.sqrt(np.trace(joint.fit.j1_cov))) + 0.02
+    assert joint.fit.relative_residual < plain.relative_residual
 
 
 def test_joint_axis_fit_refuses_without_elbow_motion() -> None:

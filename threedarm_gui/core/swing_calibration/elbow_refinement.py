@@ -31,8 +31,7 @@ from threedarm_gui.core.samples import LOWER, UPPER, ImuSample, SensorStream
 from threedarm_gui.core.sensor_clock import stream_on_upper_clock
 from threedarm_gui.core.swing_calibration.joint_axis import (
     JointAxisFit,
-    fit_elbow_axes,
-    relative_orientation,
+    fit_elbow_axes_and_biases,
 )
 from threedarm_gui.core.swing_calibration.phases import PhaseParams, motion_signals
 from threedarm_gui.core.swing_calibration.quality import (
@@ -52,6 +51,11 @@ from threedarm_gui.core.swing_calibration.signals import (
 Array = NDArray[np.float64]
 _Z = np.array([0.0, 0.0, 1.0])
 _Y = np.array([0.0, 1.0, 0.0])
+
+#: The fit uses at most this much tracking after the rest (s): the biases it fits are taken
+#: as constant, and on a whole session (``threedarm process`` calibrates on the recording)
+#: a fit over hours would cost seconds and see the gyros' biases wander.
+MAX_FIT_S = 60.0
 
 MOVE_ELBOW = "bend and straighten the elbow fully a few times (turning the forearm is fine)"
 
@@ -287,19 +291,20 @@ def refine_on_grid(
         qt.conjugate(calibration.upper_sensor_to_segment), calibration.lower_sensor_to_segment
     )
     k0 = (a + b) // 2
-    w_u = grid.gyr[UPPER][k0:] - bias[UPPER]
-    w_l = grid.gyr[LOWER][k0:] - bias[LOWER]
+    stop = max(k_from, b) + round(MAX_FIT_S / grid.dt)
+    w_u = grid.gyr[UPPER][k0:stop] - bias[UPPER]
+    w_l = grid.gyr[LOWER][k0:stop] - bias[LOWER]
     # The relative orientation is integrated across radio gaps on the grid's interpolated
     # values. Ending the fit at the first gap it could not bridge (gap_bridge, as the
     # aligned refinement does) was tried: on sessions with outages alone the swing wrist got
     # worse (diagnostic seeds 201-210: 0.81 -> 0.89 cm), the short gaps' interpolation
     # costing less than the data left out.
-    q_ul = relative_orientation(w_u, w_l, grid.dt, q_ul0)
-    use = slice(max(k_from, b) - k0, None)
     j1_init = qt.rotate(qt.conjugate(calibration.upper_sensor_to_segment), _Y)
     j2_init = qt.rotate(qt.conjugate(calibration.lower_sensor_to_segment), _Z)
     try:
-        fit = fit_elbow_axes(w_u[use], w_l[use], q_ul[use], grid.dt, j1_init, j2_init)
+        fit = fit_elbow_axes_and_biases(
+            w_u, w_l, grid.dt, q_ul0, max(k_from, b) - k0, j1_init, j2_init
+        ).fit
     except (CalibrationError, np.linalg.LinAlgError, ValueError) as exc:
         add(
             QualityCheck(
@@ -428,7 +433,8 @@ class ElbowAxisRefiner:
         return self.status
 
     def push(self, sample: ImuSample) -> None:
-        """Buffer one sample; may run a refinement attempt (tens of ms) on an upper sample."""
+        """Buffer one sample; may run a refinement attempt (up to about 0.5 s) on an upper
+        sample."""
         if self._state != "collecting" or sample.sensor not in self._buf:
             return
         self._buf[sample.sensor].append(sample)

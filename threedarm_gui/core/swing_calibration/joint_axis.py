@@ -16,11 +16,28 @@ robust least squares of the distance of ω_rel from that plane,
 with a prior on ``j2`` (the forearm's long axis, known from the still pose) that keeps it
 defined when the forearm does not pronate. ``R_UL(t)`` comes from integrating both
 bias-corrected gyroscopes from a moment with a known relative orientation (the arm hanging in
-the calibration pose); gyro drift over a minute is a fraction of a degree.
+the calibration pose).
+
+That integration drifts: on the simulator by about a degree over a minute, as a gyro bias
+of 0.04–0.2 °/s left after the rest's would, and the fitted flexion axis turns with it (0.6°
+about the long axis on average, up to 1.4°, with standard errors of 0.1–0.2°: diagnosis
+sessions, none of the benchmarks'; with the true ``R_UL`` it was within 0.03°).
+:func:`fit_elbow_axes_and_biases` therefore fits both sensors' remaining biases ``b_U``,
+``b_L`` with the axes (only what changes ``R_UL`` is seen: not a drift about ``j1``, nor a part
+both sensors share). To first order a bias error turns each integrated
+orientation, R'_WU(t) = exp([ε_U(t)]×) R_WU(t) with ε_U(t) = −∫₀ᵗ R_WU(s) ds · b_U (and
+likewise ε_L in the lower sensor's start frame), so the relative orientation becomes
+
+    R'_UL(t) = exp([ψ(t)]×) R_UL(t),   ψ(t) = R_WU(t)ᵀ (C_U(t) b_U − R_UL0 C_L(t) b_L),
+
+with C(t) = ∫₀ᵗ R(s) ds, and the relative rate ω'_rel = R'_UL (ω_L − b_L) − (ω_U − b_U). The
+linearised problem is solved, the gyroscopes are integrated again with the new biases, and
+that is repeated once; the axes are then fitted on the corrected relative orientation.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -39,6 +56,9 @@ MIN_RELATIVE_RATE_RAD_S = 0.15
 SMOOTH_S = 0.05
 #: Prior standard deviation of j2 about the still-pose forearm axis (rad).
 J2_PRIOR_RAD = math.radians(3.0)
+#: Prior standard deviation of each gyro's bias left by the rest (rad/s): weak, so that the
+#: motion decides (on the diagnosis sessions a prior of 0.1 or 1 °/s gave the same axes).
+BIAS_PRIOR_RAD_S = math.radians(0.5)
 
 
 @dataclass(frozen=True)
@@ -195,3 +215,137 @@ def fit_elbow_axes(
         flexion_rms_rad_s=float(np.sqrt(np.mean(flex_rate**2))),
         n=int(np.count_nonzero(use)),
     )
+
+
+@dataclass(frozen=True)
+class BiasCorrectedFit:
+    """:func:`fit_elbow_axes_and_biases`' result: the axes ``fit`` (its ``j1_cov`` includes
+    the biases' uncertainty), the corrected relative orientation ``q_ul`` (N, 4) and the
+    biases (3,) rad/s each sensor's rates still had (subtract them from the rates given)."""
+
+    fit: JointAxisFit
+    q_ul: Array
+    bias_upper_rad_s: Array
+    bias_lower_rad_s: Array
+
+
+@dataclass(frozen=True)
+class _DriftRows:
+    """The samples with elbow motion, linearised about the biases so far: ω_rel (M, 3),
+    R_UL (M, 3, 3), R_UL·ω_L (M, 3) and ∂ψ/∂b_U, ∂ψ/∂b_L (M, 3, 3) each."""
+
+    omega_rel: Array
+    r_ul: Array
+    r_ul_w_lower: Array
+    dpsi_du: Array
+    dpsi_dl: Array
+
+
+def _drift_rows(w_u: Array, w_l: Array, dt: float, q_ul0: Array, fit_from: int) -> _DriftRows:
+    q_wu, q_l0l = integrate_gyro(w_u, dt), integrate_gyro(w_l, dt)
+    q_ul = qt.normalize(qt.multiply(qt.conjugate(q_wu), qt.multiply(q_ul0, q_l0l)))
+    r_wu, r_ul = qt.to_matrix(q_wu), qt.to_matrix(q_ul)
+    c_u = np.cumsum(r_wu, axis=0) * dt  # C_U(t) = ∫ R_WU
+    c_l = np.cumsum(qt.to_matrix(q_l0l), axis=0) * dt
+    n_smooth = max(1, round(SMOOTH_S / dt))
+    r_wl = np.einsum("nij,nj->ni", r_ul, moving_average(w_l, n_smooth))
+    omega_rel = r_wl - moving_average(w_u, n_smooth)
+    use = np.linalg.norm(omega_rel, axis=1) > MIN_RELATIVE_RATE_RAD_S
+    use[:fit_from] = False
+    if np.count_nonzero(use) < 50:
+        raise CalibrationError(
+            "not enough elbow motion to find the elbow axis: bend and straighten the elbow a "
+            "few times"
+        )
+    r_wu_t = np.swapaxes(r_wu[use], 1, 2)
+    return _DriftRows(
+        omega_rel[use],
+        r_ul[use],
+        r_wl[use],
+        r_wu_t @ c_u[use],
+        -r_wu_t @ (qt.to_matrix(q_ul0) @ c_l[use]),
+    )
+
+
+def _drift_distance(p: Array, rows: _DriftRows, j1_0: Array, j2_0: Array) -> Array:
+    """e(t) of the linearised problem; ``p``: j1, j2 tangents (2 + 2), b_U, b_L (3 + 3)."""
+    j1 = unit(j1_0 + tangent_basis(j1_0) @ p[:2])
+    j2 = unit(j2_0 + tangent_basis(j2_0) @ p[2:4])
+    b_u, b_l = p[4:7], p[7:10]
+    psi = rows.dpsi_du @ b_u + rows.dpsi_dl @ b_l
+    j2_up = rows.r_ul @ j2
+    j2_up = j2_up + np.cross(psi, j2_up)
+    w = rows.omega_rel + np.cross(psi, rows.r_ul_w_lower) - rows.r_ul @ b_l + b_u
+    n = np.cross(j1, j2_up)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+    out: Array = np.einsum("ni,ni->n", w, n)
+    return out
+
+
+def fit_elbow_axes_and_biases(
+    gyr_upper: Array,
+    gyr_lower: Array,
+    dt: float,
+    q_ul0: Array,
+    fit_from: int,
+    j1_init: Array,
+    j2_init: Array,
+    *,
+    huber_rad_s: float = 0.05,
+    iterations: int = 2,
+) -> BiasCorrectedFit:
+    """The elbow axes and the gyro biases the rates still have (see the module docstring).
+
+    ``gyr_upper`` / ``gyr_lower`` (N, 3) rad/s on one grid of step ``dt`` s, corrected by a
+    first bias estimate, starting at a moment of known relative orientation ``q_ul0`` (4,);
+    the axes are fitted to the samples from index ``fit_from`` on; ``j1_init`` / ``j2_init``
+    as for :func:`fit_elbow_axes`. Raises :class:`CalibrationError` when too few samples
+    show elbow motion.
+    """
+    from scipy.optimize import least_squares  # imported here: it is slow to import
+
+    q_ul0 = np.asarray(q_ul0, dtype=np.float64)
+    n_corr = max(1, round(0.1 / dt))  # one independent sample per 0.1 s, as fit_elbow_axes
+    j1_0, j2_0 = unit(np.asarray(j1_init, float)), unit(np.asarray(j2_init, float))
+    prior = np.concatenate(
+        [
+            np.full(2, huber_rad_s * math.sqrt(n_corr) / J2_PRIOR_RAD),
+            np.full(6, huber_rad_s * math.sqrt(n_corr) / BIAS_PRIOR_RAD_S),
+        ]
+    )
+    bias_u, bias_l = np.zeros(3), np.zeros(3)
+    x = np.zeros(10)
+    j1_cov = np.full((3, 3), np.inf)
+    for _ in range(iterations):
+        rows = _drift_rows(gyr_upper - bias_u, gyr_lower - bias_l, dt, q_ul0, fit_from)
+        x[4:] = 0.0  # the biases' steps from those already removed
+
+        def distance(p: Array, r: _DriftRows = rows) -> Array:
+            return _drift_distance(p, r, j1_0, j2_0)
+
+        sqrt_w = np.ones(len(rows.omega_rel))
+        for _ in range(3):  # Huber by iteratively reweighted least squares
+
+            def residuals(p: Array, sw: Array = sqrt_w) -> Array:
+                return np.concatenate([sw * distance(p), prior * p[2:]])
+
+            sol = least_squares(residuals, x, x_scale=0.1)
+            x = sol.x
+            a = np.abs(distance(x))
+            sqrt_w = np.sqrt(np.where(a <= huber_rad_s, 1.0, huber_rad_s / np.maximum(a, 1e-12)))
+        bias_u, bias_l = bias_u + x[4:7], bias_l + x[7:10]
+        e = distance(x)
+        jac = np.asarray(sol.jac)
+        sigma2 = n_corr * float(np.sum(e**2)) / max(len(e) - 10, 1)
+        try:
+            b1 = tangent_basis(j1_0)
+            j1_cov = b1 @ (sigma2 * np.linalg.inv(jac.T @ jac))[:2, :2] @ b1.T
+        except np.linalg.LinAlgError:
+            j1_cov = np.full((3, 3), np.inf)
+    w_u, w_l = gyr_upper - bias_u, gyr_lower - bias_l
+    q_ul = relative_orientation(w_u, w_l, dt, q_ul0)
+    fit = fit_elbow_axes(
+        w_u[fit_from:], w_l[fit_from:], q_ul[fit_from:], dt, j1_init, j2_init,
+        huber_rad_s=huber_rad_s,
+    )  # fmt: skip
+    return BiasCorrectedFit(dataclasses.replace(fit, j1_cov=j1_cov), q_ul, bias_u, bias_l)
