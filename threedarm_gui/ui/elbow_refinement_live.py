@@ -16,8 +16,8 @@ LiveSession` and hands the refined calibration back to the main window.
 Threads: the listener only appends each sample to a list (loop / UI thread, no work). A
 timer moves the new samples, in batches, to a one-thread executor that owns the refiner:
 its attempts solve a joint-axis fit with the gyros' remaining biases on up to a minute of the
-buffer (≈ 70 ms for 12 s of data, ≈ 0.4 s for a minute), which would stall the repaint if it
-ran on the UI thread.
+buffer (≈ 80 ms for 12 s of data, ≈ 0.15 s for a minute), which would stall the repaint if
+it ran on the UI thread.
 """
 
 from __future__ import annotations

@@ -433,7 +433,7 @@ class ElbowAxisRefiner:
         return self.status
 
     def push(self, sample: ImuSample) -> None:
-        """Buffer one sample; may run a refinement attempt (up to about 0.5 s) on an upper
+        """Buffer one sample; may run a refinement attempt (up to about 0.2 s) on an upper
         sample."""
         if self._state != "collecting" or sample.sensor not in self._buf:
             return

@@ -22,7 +22,7 @@ That integration drifts: on the simulator by about a degree over a minute, as a 
 of 0.04–0.2 °/s left after the rest's would, and the fitted flexion axis turns with it (0.6°
 about the long axis on average, up to 1.4°, with standard errors of 0.1–0.2°: diagnosis
 sessions, none of the benchmarks'; with the true ``R_UL`` it was within 0.03°).
-:func:`fit_elbow_axes_and_biases` therefore fits both sensors' remaining biases ``b_U``,
+:func:`remaining_gyro_biases` therefore fits both sensors' remaining biases ``b_U``,
 ``b_L`` with the axes (only what changes ``R_UL`` is seen: not a drift about ``j1``, nor a part
 both sensors share). To first order a bias error turns each integrated
 orientation, R'_WU(t) = exp([ε_U(t)]×) R_WU(t) with ε_U(t) = −∫₀ᵗ R_WU(s) ds · b_U (and
@@ -59,6 +59,11 @@ J2_PRIOR_RAD = math.radians(3.0)
 #: Prior standard deviation of each gyro's bias left by the rest (rad/s): weak, so that the
 #: motion decides (on the diagnosis sessions a prior of 0.1 or 1 °/s gave the same axes).
 BIAS_PRIOR_RAD_S = math.radians(0.5)
+#: The bias fit keeps one sample with elbow motion per this many seconds, the spacing at
+#: which fit_elbow_axes takes samples as independent: on the diagnosis sessions the swing's
+#: axis came out within 0.05° of the fit on every sample (0.10° off the truth at most with
+#: either), at less cost.
+BIAS_FIT_ROW_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -241,6 +246,10 @@ class _DriftRows:
     dpsi_dl: Array
 
 
+def _row_step(dt: float) -> int:
+    return max(1, round(BIAS_FIT_ROW_S / dt))
+
+
 def _drift_rows(w_u: Array, w_l: Array, dt: float, q_ul0: Array, fit_from: int) -> _DriftRows:
     q_wu, q_l0l = integrate_gyro(w_u, dt), integrate_gyro(w_l, dt)
     q_ul = qt.normalize(qt.multiply(qt.conjugate(q_wu), qt.multiply(q_ul0, q_l0l)))
@@ -250,13 +259,14 @@ def _drift_rows(w_u: Array, w_l: Array, dt: float, q_ul0: Array, fit_from: int) 
     n_smooth = max(1, round(SMOOTH_S / dt))
     r_wl = np.einsum("nij,nj->ni", r_ul, moving_average(w_l, n_smooth))
     omega_rel = r_wl - moving_average(w_u, n_smooth)
-    use = np.linalg.norm(omega_rel, axis=1) > MIN_RELATIVE_RATE_RAD_S
-    use[:fit_from] = False
-    if np.count_nonzero(use) < 50:
+    moving = np.linalg.norm(omega_rel, axis=1) > MIN_RELATIVE_RATE_RAD_S
+    moving[:fit_from] = False
+    if np.count_nonzero(moving) < 50:
         raise CalibrationError(
             "not enough elbow motion to find the elbow axis: bend and straighten the elbow a "
             "few times"
         )
+    use = np.flatnonzero(moving)[:: _row_step(dt)]
     r_wu_t = np.swapaxes(r_wu[use], 1, 2)
     return _DriftRows(
         omega_rel[use],
@@ -282,7 +292,7 @@ def _drift_distance(p: Array, rows: _DriftRows, j1_0: Array, j2_0: Array) -> Arr
     return out
 
 
-def fit_elbow_axes_and_biases(
+def remaining_gyro_biases(
     gyr_upper: Array,
     gyr_lower: Array,
     dt: float,
@@ -293,19 +303,23 @@ def fit_elbow_axes_and_biases(
     *,
     huber_rad_s: float = 0.05,
     iterations: int = 2,
-) -> BiasCorrectedFit:
-    """The elbow axes and the gyro biases the rates still have (see the module docstring).
+) -> tuple[Array, Array, Array]:
+    """The gyro biases (3,) rad/s the rates still have, upper and lower, found with the elbow
+    axes (see the module docstring), and the covariance (3, 3) of ``j1`` in that fit.
 
     ``gyr_upper`` / ``gyr_lower`` (N, 3) rad/s on one grid of step ``dt`` s, corrected by a
     first bias estimate, starting at a moment of known relative orientation ``q_ul0`` (4,);
-    the axes are fitted to the samples from index ``fit_from`` on; ``j1_init`` / ``j2_init``
-    as for :func:`fit_elbow_axes`. Raises :class:`CalibrationError` when too few samples
-    show elbow motion.
+    the fit uses the samples from index ``fit_from`` on; ``j1_init`` / ``j2_init`` as for
+    :func:`fit_elbow_axes`. Solved with :func:`~threedarm_gui.core.small_least_squares.
+    least_squares_lm` (its problem is as plain as the aligned hinge fit's, and it leaves a
+    caller free of ``scipy.optimize``'s import). Raises :class:`CalibrationError` when too few
+    samples show elbow motion.
     """
-    from scipy.optimize import least_squares  # imported here: it is slow to import
+    from threedarm_gui.core.small_least_squares import least_squares_lm
 
     q_ul0 = np.asarray(q_ul0, dtype=np.float64)
-    n_corr = max(1, round(0.1 / dt))  # one independent sample per 0.1 s, as fit_elbow_axes
+    # One independent sample per 0.1 s, as fit_elbow_axes (rows are _row_step samples apart).
+    n_corr = max(1, round(0.1 / (dt * _row_step(dt))))
     j1_0, j2_0 = unit(np.asarray(j1_init, float)), unit(np.asarray(j2_init, float))
     prior = np.concatenate(
         [
@@ -329,19 +343,38 @@ def fit_elbow_axes_and_biases(
             def residuals(p: Array, sw: Array = sqrt_w) -> Array:
                 return np.concatenate([sw * distance(p), prior * p[2:]])
 
-            sol = least_squares(residuals, x, x_scale=0.1)
+            sol = least_squares_lm(residuals, x, x_scale=0.1)
             x = sol.x
             a = np.abs(distance(x))
             sqrt_w = np.sqrt(np.where(a <= huber_rad_s, 1.0, huber_rad_s / np.maximum(a, 1e-12)))
         bias_u, bias_l = bias_u + x[4:7], bias_l + x[7:10]
         e = distance(x)
-        jac = np.asarray(sol.jac)
         sigma2 = n_corr * float(np.sum(e**2)) / max(len(e) - 10, 1)
         try:
             b1 = tangent_basis(j1_0)
-            j1_cov = b1 @ (sigma2 * np.linalg.inv(jac.T @ jac))[:2, :2] @ b1.T
+            j1_cov = b1 @ (sigma2 * np.linalg.inv(sol.jac.T @ sol.jac))[:2, :2] @ b1.T
         except np.linalg.LinAlgError:
             j1_cov = np.full((3, 3), np.inf)
+    return bias_u, bias_l, j1_cov
+
+
+def fit_elbow_axes_and_biases(
+    gyr_upper: Array,
+    gyr_lower: Array,
+    dt: float,
+    q_ul0: Array,
+    fit_from: int,
+    j1_init: Array,
+    j2_init: Array,
+    *,
+    huber_rad_s: float = 0.05,
+) -> BiasCorrectedFit:
+    """The elbow axes on rates without the biases :func:`remaining_gyro_biases` finds (same
+    arguments): :func:`fit_elbow_axes` on the corrected relative orientation, with the
+    ``j1_cov`` of the fit with the biases (it includes their uncertainty)."""
+    bias_u, bias_l, j1_cov = remaining_gyro_biases(
+        gyr_upper, gyr_lower, dt, q_ul0, fit_from, j1_init, j2_init, huber_rad_s=huber_rad_s
+    )
     w_u, w_l = gyr_upper - bias_u, gyr_lower - bias_l
     q_ul = relative_orientation(w_u, w_l, dt, q_ul0)
     fit = fit_elbow_axes(
