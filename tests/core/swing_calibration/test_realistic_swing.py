@@ -188,3 +188,34 @@ def test_the_live_tracker_learns_a_large_gyro_bias_at_rest() -> None:
     assert phases == ["waiting_still", "still", "swinging", "done"], phases
     assert tracker.phases_times["t_still_end"] - tracker.phases_times["t_still_start"] > 8.0
     assert tracker.status.peak_angle_deg > 0.8 * SwingParams().amplitude_deg
+
+
+def _long_axis_error_deg(q_sensor_to_segment: np.ndarray, cfg: SimConfig) -> float:
+    """|error| (deg) about the upper arm's long axis of a sensor-to-segment rotation,
+    against the mean true mounting over the free movement."""
+    from scipy.spatial.transform import Rotation
+
+    def rot(q: np.ndarray) -> Rotation:
+        return Rotation.from_quat(np.asarray(q, dtype=float)[..., [1, 2, 3, 0]])
+
+    truth = simulate(cfg).truth
+    assert truth is not None
+    moving = truth.phase == "moving"
+    mount = (rot(truth.q_upper_gb).inv() * rot(truth.sensor_gb("upper")))[moving].mean()
+    return abs(float((rot(q_sensor_to_segment) * mount.inv()).as_rotvec(degrees=True)[2]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [3102, 3103, 3104, 3105])
+def test_the_elbow_refinement_does_not_turn_a_good_swing_heading(seed: int) -> None:
+    """Realistic mode with every effect off: the swing's own heading is a few tenths of a
+    degree off, and the refinement from the elbow must not make it worse. Before it fitted
+    the gyro biases the rest left, the drift of the integrated relative orientation turned
+    these four by 0.8-2.0 deg; now they are within 0.1 deg."""
+    cfg, streams = realistic(seed, Realism(()), free_s=40.0)
+    r = _calibrate_swing(streams, sensor_to_joint_m=0.0)  # sensors on the joints
+    assert r.ok and r.calibration is not None and r.swing_calibration is not None
+    assert r.elbow_axis is not None and r.elbow_axis.ok, str(r.report)
+    own = _long_axis_error_deg(r.swing_calibration.upper_sensor_to_segment, cfg)
+    used = _long_axis_error_deg(r.calibration.upper_sensor_to_segment, cfg)
+    assert used < 0.3, (own, used)
