@@ -22,7 +22,7 @@ That integration drifts: on the simulator by about a degree over a minute, as a 
 of 0.04–0.2 °/s left after the rest's would, and the fitted flexion axis turns with it (0.6°
 about the long axis on average, up to 1.4°, with standard errors of 0.1–0.2°: diagnosis
 sessions, none of the benchmarks'; with the true ``R_UL`` it was within 0.03°).
-:func:`remaining_gyro_biases` therefore fits both sensors' remaining biases ``b_U``,
+:func:`fit_elbow_axes_and_biases` therefore fits both sensors' remaining biases ``b_U``,
 ``b_L`` with the axes (only what changes ``R_UL`` is seen: not a drift about ``j1``, nor a part
 both sensors share). To first order a bias error turns each integrated
 orientation, R'_WU(t) = exp([ε_U(t)]×) R_WU(t) with ε_U(t) = −∫₀ᵗ R_WU(s) ds · b_U (and
@@ -277,10 +277,13 @@ def _drift_rows(w_u: Array, w_l: Array, dt: float, q_ul0: Array, fit_from: int) 
     )
 
 
-def _drift_distance(p: Array, rows: _DriftRows, j1_0: Array, j2_0: Array) -> Array:
-    """e(t) of the linearised problem; ``p``: j1, j2 tangents (2 + 2), b_U, b_L (3 + 3)."""
-    j1 = unit(j1_0 + tangent_basis(j1_0) @ p[:2])
-    j2 = unit(j2_0 + tangent_basis(j2_0) @ p[2:4])
+def _drift_distance(
+    p: Array, rows: _DriftRows, j1_0: Array, j2_0: Array, b1: Array, b2: Array
+) -> Array:
+    """e(t) of the linearised problem; ``p``: j1, j2 tangents (2 + 2) in the bases ``b1``,
+    ``b2`` (3, 2) about ``j1_0``, ``j2_0``, then b_U, b_L (3 + 3)."""
+    j1 = unit(j1_0 + b1 @ p[:2])
+    j2 = unit(j2_0 + b2 @ p[2:4])
     b_u, b_l = p[4:7], p[7:10]
     psi = rows.dpsi_du @ b_u + rows.dpsi_dl @ b_l
     j2_up = rows.r_ul @ j2
@@ -292,7 +295,7 @@ def _drift_distance(p: Array, rows: _DriftRows, j1_0: Array, j2_0: Array) -> Arr
     return out
 
 
-def remaining_gyro_biases(
+def fit_elbow_axes_and_biases(
     gyr_upper: Array,
     gyr_lower: Array,
     dt: float,
@@ -303,17 +306,18 @@ def remaining_gyro_biases(
     *,
     huber_rad_s: float = 0.05,
     iterations: int = 2,
-) -> tuple[Array, Array, Array]:
-    """The gyro biases (3,) rad/s the rates still have, upper and lower, found with the elbow
-    axes (see the module docstring), and the covariance (3, 3) of ``j1`` in that fit.
+) -> BiasCorrectedFit:
+    """The elbow axes and the gyro biases the rates still have (see the module docstring).
 
     ``gyr_upper`` / ``gyr_lower`` (N, 3) rad/s on one grid of step ``dt`` s, corrected by a
     first bias estimate, starting at a moment of known relative orientation ``q_ul0`` (4,);
     the fit uses the samples from index ``fit_from`` on; ``j1_init`` / ``j2_init`` as for
-    :func:`fit_elbow_axes`. Solved with :func:`~threedarm_gui.core.small_least_squares.
-    least_squares_lm` (its problem is as plain as the aligned hinge fit's, and it leaves a
-    caller free of ``scipy.optimize``'s import). Raises :class:`CalibrationError` when too few
-    samples show elbow motion.
+    :func:`fit_elbow_axes`. The biases are solved for with the axes, ``iterations`` times
+    linearised (:func:`~threedarm_gui.core.small_least_squares.least_squares_lm`, on one
+    sample per ``BIAS_FIT_ROW_S``); then :func:`fit_elbow_axes` runs on the corrected
+    relative orientation, its ``j1_cov`` replaced by that of the fit with the biases (which
+    includes their uncertainty). Raises :class:`CalibrationError` when too few samples show
+    elbow motion.
     """
     from threedarm_gui.core.small_least_squares import least_squares_lm
 
@@ -321,6 +325,7 @@ def remaining_gyro_biases(
     # One independent sample per 0.1 s, as fit_elbow_axes (rows are _row_step samples apart).
     n_corr = max(1, round(0.1 / (dt * _row_step(dt))))
     j1_0, j2_0 = unit(np.asarray(j1_init, float)), unit(np.asarray(j2_init, float))
+    b1, b2 = tangent_basis(j1_0), tangent_basis(j2_0)
     prior = np.concatenate(
         [
             np.full(2, huber_rad_s * math.sqrt(n_corr) / J2_PRIOR_RAD),
@@ -335,7 +340,7 @@ def remaining_gyro_biases(
         x[4:] = 0.0  # the biases' steps from those already removed
 
         def distance(p: Array, r: _DriftRows = rows) -> Array:
-            return _drift_distance(p, r, j1_0, j2_0)
+            return _drift_distance(p, r, j1_0, j2_0, b1, b2)
 
         sqrt_w = np.ones(len(rows.omega_rel))
         for _ in range(3):  # Huber by iteratively reweighted least squares
@@ -351,30 +356,9 @@ def remaining_gyro_biases(
         e = distance(x)
         sigma2 = n_corr * float(np.sum(e**2)) / max(len(e) - 10, 1)
         try:
-            b1 = tangent_basis(j1_0)
             j1_cov = b1 @ (sigma2 * np.linalg.inv(sol.jac.T @ sol.jac))[:2, :2] @ b1.T
         except np.linalg.LinAlgError:
             j1_cov = np.full((3, 3), np.inf)
-    return bias_u, bias_l, j1_cov
-
-
-def fit_elbow_axes_and_biases(
-    gyr_upper: Array,
-    gyr_lower: Array,
-    dt: float,
-    q_ul0: Array,
-    fit_from: int,
-    j1_init: Array,
-    j2_init: Array,
-    *,
-    huber_rad_s: float = 0.05,
-) -> BiasCorrectedFit:
-    """The elbow axes on rates without the biases :func:`remaining_gyro_biases` finds (same
-    arguments): :func:`fit_elbow_axes` on the corrected relative orientation, with the
-    ``j1_cov`` of the fit with the biases (it includes their uncertainty)."""
-    bias_u, bias_l, j1_cov = remaining_gyro_biases(
-        gyr_upper, gyr_lower, dt, q_ul0, fit_from, j1_init, j2_init, huber_rad_s=huber_rad_s
-    )
     w_u, w_l = gyr_upper - bias_u, gyr_lower - bias_l
     q_ul = relative_orientation(w_u, w_l, dt, q_ul0)
     fit = fit_elbow_axes(
